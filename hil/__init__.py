@@ -1,0 +1,1 @@
+"""MAVLink hardware-in-the-loop bridge and autopilot for the odrc plant."""

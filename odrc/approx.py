@@ -1,0 +1,251 @@
+"""Successive approximation of the ODRC law over a finite horizon, eqs (25)-(27), and index (16).
+
+On the grid t_n = t0 + n dt, n = 0..M, iteration k = 1, 2, ... computes, from x^(k-1) and
+g^(k-1) (both zero for k = 0):
+
+    g'^(k) = (P S - A^T) g^(k) - P f(x^(k-1)) - f_x^T(x^(k-1)) [P x^(k-1) + P_bar w + g^(k-1)],
+             g^(k)(tf) = 0, solved backward in time                                  (25)
+    x'^(k) = (A - S P) x^(k) + (D H - S P_bar) w - S g^(k) + f(x^(k-1)),  x^(k)(t0) = x0  (26)
+
+Both are linear with known inputs, so each is propagated *exactly* for inputs held constant
+over a step: x_{n+1} = Phi x_n + Gamma u_n with Phi = e^{A_cl dt}, Gamma = int_0^dt e^{A_cl s} ds
+(zero-order hold by the matrix exponential).  The value held over [t_n, t_{n+1}] is the mean
+of the input's two end samples, which makes the scheme second-order in dt.  The recursion
+runs in modal coordinates as first-order IIR filters (:func:`scipy.signal.lfilter`), so no
+Python loop runs over time steps.
+
+The horizon's end condition g(tf) = 0 stands for the paper's g(inf) = 0: it makes
+lambda(tf) = P x(tf) + P_bar w(tf), i.e. the finite-horizon problem with the infinite-horizon
+linear cost-to-go as terminal cost.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.integrate
+import scipy.linalg
+import scipy.signal
+
+from .design import OdrcDesign
+from .errors import ConfigError
+
+#: Above this state norm a trajectory is declared divergent.
+DIVERGENCE_NORM = 1e3
+
+
+def zoh_matrices(A: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Phi = e^{A dt} and Gamma = int_0^dt e^{A s} ds, from one exponential of [[A, I], [0, 0]] dt."""
+    n = A.shape[0]
+    M = np.zeros((2 * n, 2 * n))
+    M[:n, :n] = A
+    M[:n, n:] = np.eye(n)
+    E = scipy.linalg.expm(M * dt)
+    return E[:n, :n], E[:n, n:]
+
+
+def propagate_held(Phi: np.ndarray, Gamma: np.ndarray, z0: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """z_{n+1} = Phi z_n + Gamma u_n for n = 0..M-1, vectorised; returns z of shape (M+1, n).
+
+    Phi is diagonalised, Phi = V diag(lam) V^-1, and each mode y_j' = lam_j y_j + c_j runs as a
+    first-order filter in C.  When V is ill-conditioned (a defective Phi) this falls back to
+    the plain recursion.
+    """
+    u = np.asarray(u, dtype=float)
+    M, n = u.shape[0], Phi.shape[0]
+    lam, V = np.linalg.eig(Phi)
+    if np.linalg.cond(V) > 1e8:
+        return _propagate_loop(Phi, Gamma, z0, u)
+    Vinv = np.linalg.inv(V)
+    c = u @ (Vinv @ Gamma).T  # (M, n) modal inputs
+    y0 = Vinv @ z0
+    y = np.empty((M + 1, n), dtype=complex)
+    y[0] = y0
+    for j in range(n):
+        y[1:, j] = scipy.signal.lfilter([1.0], [1.0, -lam[j]], c[:, j], zi=[lam[j] * y0[j]])[0]
+    return (y @ V.T).real
+
+
+def _propagate_loop(Phi, Gamma, z0, u):
+    """Reference implementation of :func:`propagate_held`: the plain per-step recursion."""
+    z = np.empty((u.shape[0] + 1, Phi.shape[0]))
+    z[0] = z0
+    Gu = u @ Gamma.T
+    for k in range(u.shape[0]):
+        z[k + 1] = Phi @ z[k] + Gu[k]
+    return z
+
+
+def exosystem_trajectory(F: np.ndarray, w0: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """w(t) = e^{F t} w0 for the oscillator exosystem F = [[0, I], [-Omega, 0]], shape (len(t), 2N)."""
+    n = F.shape[0] // 2
+    om = np.sqrt(np.maximum(-np.diag(F[n:, :n]), 0.0))
+    v0, dv0 = np.asarray(w0[:n], float), np.asarray(w0[n:], float)
+    wt = np.multiply.outer(t, om)
+    c, s = np.cos(wt), np.sin(wt)
+    safe = np.where(om > 0, om, 1.0)
+    sin_over = np.where(om > 0, s / safe, np.asarray(t)[:, None])
+    v = v0 * c + dv0 * sin_over
+    dv = -v0 * om * s + dv0 * c
+    return np.concatenate([v, dv], axis=1)
+
+
+def average_index(t: np.ndarray, x: np.ndarray, u: np.ndarray, Q: np.ndarray, R: np.ndarray) -> float:
+    """J = 1/(tf - t0) int (x^T Q x + u^T R u) dt, eq. (16) on a finite horizon (trapezoid)."""
+    integrand = np.einsum("ni,ij,nj->n", x, Q, x) + float(R[0, 0]) * np.asarray(u).reshape(-1) ** 2
+    return float(scipy.integrate.trapezoid(integrand, t) / (t[-1] - t[0]))
+
+
+@dataclass
+class ApproxResult:
+    """Outcome of :func:`successive_approximation`.
+
+    Attributes
+    ----------
+    t : (M+1,) time grid (s)
+    w : (M+1, 2N) exosystem state
+    x : list of (M+1, 4) arrays, x^(k) for k = 1..N
+    g : list of (M+1, 4) arrays, g^(k) for k = 1..N
+    J_approx : list of J evaluated on (x^(k), u^(k)), the approximation's own trajectory
+    sup_dg : list of sup_t |g^(k) - g^(k-1)| (max norm), k = 1..N
+    diverged_at : first k whose x^(k) left the region |x| < DIVERGENCE_NORM, or None
+    wall_s : wall time of the iterations (s), design excluded
+    """
+
+    t: np.ndarray
+    w: np.ndarray
+    x: list = field(default_factory=list)
+    g: list = field(default_factory=list)
+    J_approx: list = field(default_factory=list)
+    sup_dg: list = field(default_factory=list)
+    diverged_at: int | None = None
+    wall_s: float = 0.0
+
+
+def _held(v: np.ndarray) -> np.ndarray:
+    """Mean of each interval's end samples: the value held over [t_n, t_{n+1}]."""
+    return 0.5 * (v[1:] + v[:-1])
+
+
+def successive_approximation(design: OdrcDesign, x0: np.ndarray, w0: np.ndarray, horizon_s: float,
+                             dt_s: float, iterations: int) -> ApproxResult:
+    """Run ``iterations`` steps of (25)-(26) on [0, horizon_s] with step ``dt_s``.
+
+    Parameters
+    ----------
+    design : OdrcDesign
+    x0 : (4,) initial state [v, r, psi_e, psi_I]
+    w0 : (2N,) initial exosystem state
+    horizon_s, dt_s : float
+        Horizon tf - t0 and grid step (s).
+    iterations : int
+        N >= 1.
+    """
+    if iterations < 1:
+        raise ConfigError(f"iterations = {iterations!r}: expected an integer >= 1")
+    if not (dt_s > 0 and horizon_s >= 10 * dt_s):
+        raise ConfigError(f"horizon_s = {horizon_s!r}, dt_s = {dt_s!r}: expected dt_s > 0 and horizon_s >= 10 dt_s")
+    x0 = np.asarray(x0, float)
+    w0 = np.asarray(w0, float)
+    if x0.shape != (4,) or w0.shape != (design.F.shape[0],):
+        raise ConfigError(f"x0, w0: expected shapes (4,) and ({design.F.shape[0]},), got {x0.shape} and {w0.shape}")
+    t = np.linspace(0.0, horizon_s, int(round(horizon_s / dt_s)) + 1)
+    dt = t[1] - t[0]
+    w = exosystem_trajectory(design.F, w0, t)
+    res = ApproxResult(t=t, w=w)
+    start = time.perf_counter()
+
+    model, P, Pbar, S = design.model, design.P, design.Pbar, design.S
+    Acl = model.A - S @ P
+    Phi_f, Gam_f = zoh_matrices(Acl, dt)       # forward, (26)
+    Phi_b, Gam_b = zoh_matrices(Acl.T, dt)     # backward in s = tf - t, (25)
+    exo_in = w @ (model.D.reshape(-1, 1) @ design.H - S @ Pbar).T  # (D H - S P_bar) w
+    Pbar_w = w @ Pbar.T
+    BtR = np.linalg.solve(design.R, model.B.reshape(1, -1))  # R^-1 B^T
+
+    x_prev = np.zeros((t.size, 4))
+    g_prev = np.zeros((t.size, 4))
+    for k in range(1, iterations + 1):
+        costate = x_prev @ P.T + Pbar_w + g_prev                    # P x + P_bar w + g
+        h = -(model.f(x_prev) @ P.T) - np.einsum("nji,nj->ni", model.f_x(x_prev), costate)
+        # dg/ds = A_cl^T g - h, g(s=0) = 0, s = tf - t: run on the reversed grid.
+        g_rev = propagate_held(Phi_b, Gam_b, np.zeros(4), -_held(h[::-1]))
+        g = g_rev[::-1]
+        u_in = exo_in - g @ S.T + model.f(x_prev)
+        x = propagate_held(Phi_f, Gam_f, x0, _held(u_in))
+        res.sup_dg.append(float(np.max(np.abs(g - g_prev))))
+        res.g.append(g)
+        res.x.append(x)
+        if not np.all(np.isfinite(x)) or np.max(np.abs(x)) > DIVERGENCE_NORM:
+            res.diverged_at = k
+            res.J_approx.append(float("inf"))
+            break
+        u = -(x @ P.T + Pbar_w + g) @ BtR.T
+        res.J_approx.append(average_index(t, x, u, design.Q, design.R))
+        x_prev, g_prev = x, g
+    res.wall_s = time.perf_counter() - start
+    return res
+
+
+@dataclass(frozen=True)
+class ClosedLoop:
+    """The nonlinear plant (7) under the Nth-order law (27), integrated by solve_ivp."""
+
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    J: float
+    diverged: bool
+
+
+def closed_loop(design: OdrcDesign, x0: np.ndarray, w0: np.ndarray, t: np.ndarray,
+                g: np.ndarray | None = None, *, rtol: float = 1e-8, atol: float = 1e-10) -> ClosedLoop:
+    """Apply u_N = -R^-1 B^T [P x + P_bar w + g^(N)(t)] to x' = A x + B u + D H w + f(x).
+
+    ``g`` is given on the grid ``t`` and interpolated linearly; ``None`` means g = 0 (the k = 1
+    law: LQR with wave feed-forward).  Stops early, with ``diverged=True`` and J = inf, when
+    |x| exceeds :data:`DIVERGENCE_NORM`.
+    """
+    model = design.model
+    BtR = np.linalg.solve(design.R, model.B.reshape(1, -1))[0]
+    K, Kw = design.K[0], design.Kw[0]
+    gB = np.zeros(t.size) if g is None else g @ BtR   # R^-1 B^T g on the grid
+    w0 = np.asarray(w0, float)
+    n = design.F.shape[0] // 2
+    om = np.sqrt(np.maximum(-np.diag(design.F[n:, :n]), 0.0))
+    # w(t) = [a cos(om t) + b sin(om t), om (b cos - a sin)]: only d = H w and Kw w are needed,
+    # so fold both into sums of cos and sin with precomputed weights (no per-call matrices).
+    a, b = w0[:n], np.where(om > 0, w0[n:] / np.where(om > 0, om, 1.0), 0.0)
+    Hv = design.H[0, :n]
+    d_cos, d_sin = Hv * a, Hv * b
+    k_cos = Kw[:n] * a + Kw[n:] * om * b
+    k_sin = Kw[:n] * b - Kw[n:] * om * a
+    Acl = model.A - np.outer(model.B, K)
+    Bv, Dv, G, reading = model.B, model.D, model.G, model.reading
+
+    def rhs(tt, x):
+        c, s = np.cos(om * tt), np.sin(om * tt)
+        u_ff = -(k_cos @ c + k_sin @ s) - np.interp(tt, t, gB)
+        xd = Acl @ x + Bv * u_ff + Dv * (d_cos @ c + d_sin @ s)
+        v, r = x[0], x[1]
+        if reading == "signed":
+            phi = (v * abs(v), r * abs(r), v * abs(r), abs(v) * r)
+        else:
+            phi = (v * v, r * r, v * r, v * r)
+        xd[:2] += G @ phi
+        return xd
+
+    def blowup(tt, x):
+        return DIVERGENCE_NORM - np.max(np.abs(x))
+    blowup.terminal = True
+
+    sol = scipy.integrate.solve_ivp(rhs, (t[0], t[-1]), np.asarray(x0, float), t_eval=t,
+                                    rtol=rtol, atol=atol, events=blowup, method="DOP853")
+    if sol.status == 1 or sol.t.size < t.size:
+        return ClosedLoop(sol.t, sol.y.T, np.array([]), float("inf"), True)
+    x = sol.y.T
+    w = exosystem_trajectory(design.F, w0, t)
+    u = -(x @ K + w @ Kw + gB)
+    return ClosedLoop(t, x, u, average_index(t, x, u, design.Q, design.R), False)

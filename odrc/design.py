@@ -150,6 +150,35 @@ def observer_gain(F: np.ndarray, H: np.ndarray, poles: np.ndarray) -> np.ndarray
     return L
 
 
+def observer_gain_kalman(F: np.ndarray, H: np.ndarray, process_to_noise: float = 1.0) -> np.ndarray:
+    """L of (28) as the steady-state Kalman gain of the exosystem (dual Riccati equation).
+
+    F Sigma + Sigma F^T - Sigma H~^T H~ Sigma + q I = 0 with H~ = H / max|H| (so that the
+    design does not depend on the units of d), and L = Sigma H~^T / max|H|.  F - L H is
+    Hurwitz whenever (F, H) is observable.  Used when exact placement is ill-conditioned:
+    with one output, placing 2N poles becomes numerically hopeless beyond a few components.
+
+    Parameters
+    ----------
+    process_to_noise : float
+        q, the ratio of process to measurement noise intensity; larger is faster.
+    """
+    H = np.atleast_2d(H)
+    scale = float(np.max(np.abs(H)))
+    if scale == 0.0:
+        raise DesignError("observer: every wave gain is zero, so the exosystem is unobservable")
+    Hn = H / scale
+    try:
+        Sigma = scipy.linalg.solve_continuous_are(F.T, Hn.T, process_to_noise * np.eye(F.shape[0]), np.eye(1))
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise DesignError(f"observer Riccati equation has no stabilising solution: {exc}") from exc
+    return Sigma @ Hn.T / scale
+
+
+#: Largest number of wave components whose observer poles are placed exactly.
+MAX_PLACED_COMPONENTS = 4
+
+
 @dataclass(frozen=True)
 class OdrcDesign:
     """Everything the ODRC law (19)/(27)/(29) needs, designed once.
@@ -219,19 +248,35 @@ def design_odrc(model: SwayYawModel, Q: np.ndarray, R: float | np.ndarray, F: np
     F, H : exosystem of :func:`odrc.waves.exosystem`
     observer_pole_set : array, optional
         Poles of F - L H; default :func:`observer_poles` of the exosystem's frequencies.
+        They are placed exactly for up to :data:`MAX_PLACED_COMPONENTS` components; beyond
+        that, or when placement is ill-conditioned, L is the Kalman gain of
+        :func:`observer_gain_kalman` and the poles are whatever it gives (still Hurwitz;
+        read them from ``OdrcDesign.observer_poles``).
     """
     Q = _as_matrix("Q", Q, (4, 4))
     R = _as_matrix("R", R, (1, 1))
     if R[0, 0] <= 0:
         raise ConfigError(f"R = {R[0, 0]!r}: expected a number > 0")
     P = solve_riccati(model.A, model.B, Q, R)
-    Pbar = solve_feedforward_gain(model.A, model.B, R, P, model.D, F, H)
+    F = np.asarray(F, dtype=float).reshape(np.shape(F)[0], np.shape(F)[0])
+    H = np.asarray(H, dtype=float).reshape(1, F.shape[0])
     Bt = model.B.reshape(1, -1)
     K = np.linalg.solve(R, Bt @ P)
+    if F.shape[0] == 0:  # calm water: no exosystem, no feed-forward, no observer
+        empty = np.zeros((4, 0))
+        return OdrcDesign(model, Q, R, F, H, P, empty, K, np.zeros((1, 0)), np.zeros((0, 1)))
+    Pbar = solve_feedforward_gain(model.A, model.B, R, P, model.D, F, H)
     Kw = np.linalg.solve(R, Bt @ Pbar)
     n = F.shape[0] // 2
     if observer_pole_set is None:
         freqs = np.sqrt(np.maximum(-np.diag(F[n:, :n]), 0.0))
         observer_pole_set = observer_poles(freqs)
-    L = observer_gain(F, H, np.asarray(observer_pole_set))
-    return OdrcDesign(model, Q, R, F, np.atleast_2d(H), P, Pbar, K, Kw, L)
+    L = None
+    if n <= MAX_PLACED_COMPONENTS:
+        try:
+            L = observer_gain(F, H, np.asarray(observer_pole_set))
+        except DesignError:
+            L = None
+    if L is None:  # many components, or nearly unobservable: fall back to the Kalman gain
+        L = observer_gain_kalman(F, H)
+    return OdrcDesign(model, Q, R, F, H, P, Pbar, K, Kw, L)

@@ -1,0 +1,123 @@
+"""Turn a validated :class:`~odrc.scenario.Scenario` into the pure objects of the mathematics.
+
+This is the one place that knows both the scenario's keys and the model, wave and design
+functions; everything downstream (CLI, plant, controllers) receives built objects.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import waves
+from .design import OdrcDesign, design_odrc, observer_poles
+from .model import HULL_MASS_KG, RHO_SEAWATER_KG_M3, SwayYawModel, coefficient_model, printed_model
+from .scenario import Scenario
+
+
+#: Components whose gain is below this fraction of the largest are dropped (spectrum tails).
+MIN_RELATIVE_GAIN = 1e-3
+
+
+@dataclass(frozen=True)
+class Sea:
+    """The discretised sea of a scenario.
+
+    Attributes
+    ----------
+    omega : (N,) wave frequencies (rad/s)
+    design_frequencies : (N,) frequencies the exosystem uses (rad/s): omega itself when the
+        scenario's encounter is "none", else |omega_e| at u0 and the nominal encounter angle
+    gains : (N,) contribution of each unit oscillator to d (units of d)
+    phases : (N,) initial phases eps_i (rad)
+    direction_rad : propagation direction (world, rad)
+    encounter : "none" | "fixed" | "follow"
+    """
+
+    omega: np.ndarray
+    design_frequencies: np.ndarray
+    gains: np.ndarray
+    phases: np.ndarray
+    direction_rad: float
+    encounter: str
+
+    @property
+    def n(self) -> int:
+        return int(self.omega.size)
+
+
+def build_model(sc: Scenario) -> SwayYawModel:
+    """The sway-yaw model the scenario names, with its reading and nonlinearity scale."""
+    m = sc.sections["model"]
+    if m["kind"] == "printed":
+        model = printed_model(m["reading"])
+    else:
+        hull = {} if m["yaw_inertia_kg_m2"] is None else {"yaw_inertia_kg_m2": m["yaw_inertia_kg_m2"]}
+        model = coefficient_model(m["speed_m_s"], reading=m["reading"], **hull)
+    return model if m["nonlinear_scale"] == 1.0 else model.scaled_nonlinearity(m["nonlinear_scale"])
+
+
+def nominal_heading_rad(sc: Scenario) -> float:
+    """The heading the scenario starts on: the reference at t = 0 minus the initial error."""
+    ref = sc.sections["reference"]
+    psi_ref = math.radians(ref["steps"][0][1] if ref["steps"] and ref["steps"][0][0] == 0.0 else ref["heading_deg"])
+    return psi_ref - math.radians(sc.sections["initial"]["heading_error_deg"])
+
+
+def build_sea(sc: Scenario) -> Sea:
+    """Components of eq. (11) and the exosystem frequencies and gains of (13)-(15)."""
+    w = sc.sections["wave"]
+    speed = sc.sections["model"]["speed_m_s"]
+    direction = math.radians(w["direction_deg"])
+    empty = np.zeros(0)
+    if w["spectrum"] == "none" or (w["significant_height_m"] == 0.0 and w["gains"] is None):
+        return Sea(empty, empty, empty, empty, direction, w["encounter"])
+    if w["frequencies_rad_s"] is not None:
+        omega = np.asarray(w["frequencies_rad_s"], float)
+        d_omega = np.gradient(omega) if omega.size > 1 else np.array([w["omega_max_rad_s"] - w["omega_min_rad_s"]])
+        spec = waves.pierson_moskowitz if w["spectrum"] == "pm" else \
+            (lambda om, hs: waves.jonswap(om, hs, gamma=w["gamma"]))
+        amplitude = np.sqrt(2.0 * spec(omega, w["significant_height_m"]) * np.abs(d_omega))
+        phases = np.random.default_rng(w["seed"]).uniform(0.0, 2 * np.pi, omega.size)
+    else:
+        comps = waves.discretise_spectrum(None, w["omega_min_rad_s"], w["omega_max_rad_s"], w["components"],
+                                          w["seed"], significant_height_m=w["significant_height_m"],
+                                          kind=w["spectrum"], gamma=w["gamma"])
+        omega, amplitude, phases = comps.omega, comps.amplitude_m, comps.phase_rad
+    if w["phases_deg"] is not None:
+        phases = np.radians(w["phases_deg"])
+    if w["encounter"] == "none":
+        design_freq = omega
+    else:
+        beta = direction - nominal_heading_rad(sc)
+        design_freq = np.abs(waves.encounter_frequency(omega, speed, beta))
+    if w["gains"] is not None:
+        gains = np.asarray(w["gains"], float)
+    elif w["load"] == "froude-krylov":
+        gains = waves.froude_krylov_gains(omega, amplitude, w["load_depth_m"], HULL_MASS_KG / RHO_SEAWATER_KG_M3)
+    else:
+        gains = amplitude
+    # Components in the spectrum's far tail carry nothing and make the exosystem unobservable.
+    keep = gains > MIN_RELATIVE_GAIN * np.max(np.abs(gains)) if gains.size else gains.astype(bool)
+    if w["gains"] is not None:
+        keep[:] = True
+    return Sea(omega[keep], design_freq[keep], gains[keep], np.asarray(phases, float)[keep], direction,
+               w["encounter"])
+
+
+def build_design(sc: Scenario, model: SwayYawModel | None = None, sea: Sea | None = None) -> OdrcDesign:
+    """P, P_bar, K, Kw and L for the scenario (eqs (20), (21), (28))."""
+    model = build_model(sc) if model is None else model
+    sea = build_sea(sc) if sea is None else sea
+    F, H = waves.exosystem(sea.design_frequencies, sea.gains)
+    obs = sc.sections["observer"]
+    poles = observer_poles(sea.design_frequencies, obs["damping"], obs["speedup"]) if sea.n else None
+    return design_odrc(model, sc.Q, sc.R, F, H, poles)
+
+
+def initial_wave_state(sc: Scenario, sea: Sea | None = None) -> np.ndarray:
+    """w(0) = scale [cos eps_i, -omega_i sin eps_i] (unit oscillators, see :mod:`odrc.waves`)."""
+    sea = build_sea(sc) if sea is None else sea
+    return sc.sections["initial"]["wave_state_scale"] * waves.exosystem_state(0.0, sea.design_frequencies, sea.phases)

@@ -169,11 +169,12 @@ def successive_approximation(design: OdrcDesign, x0: np.ndarray, w0: np.ndarray,
     g_prev = np.zeros((t.size, 4))
     for k in range(1, iterations + 1):
         costate = x_prev @ P.T + Pbar_w + g_prev                    # P x + P_bar w + g
-        h = -(model.f(x_prev) @ P.T) - np.einsum("nji,nj->ni", model.f_x(x_prev), costate)
+        f_prev = model.f(x_prev)
+        h = -(f_prev @ P.T) - model.f_x_transpose_times(x_prev, costate)
         # dg/ds = A_cl^T g - h, g(s=0) = 0, s = tf - t: run on the reversed grid.
         g_rev = propagate_held(Phi_b, Gam_b, np.zeros(4), -_held(h[::-1]))
         g = g_rev[::-1]
-        u_in = exo_in - g @ S.T + model.f(x_prev)
+        u_in = exo_in - g @ S.T + f_prev
         x = propagate_held(Phi_f, Gam_f, x0, _held(u_in))
         res.sup_dg.append(float(np.max(np.abs(g - g_prev))))
         res.g.append(g)

@@ -173,6 +173,25 @@ class SwayYawModel:
                                      nonlinear_basis_jacobian(x[..., 0], x[..., 1], self.reading))
         return out
 
+    def f_x_transpose_times(self, x: np.ndarray, lam: np.ndarray) -> np.ndarray:
+        """f_x(x)^T lam, the costate term of (18) and (25), without forming the Jacobians.
+
+        ``x`` and ``lam`` shape (..., 4) -> (..., 4).  Equals ``einsum("...ji,...j->...i",
+        f_x(x), lam)`` at a fraction of the cost on long trajectories.
+        """
+        x = np.asarray(x, dtype=float)
+        a = np.asarray(lam, dtype=float)[..., :2] @ self.G  # weights of the basis terms
+        v, r = x[..., 0], x[..., 1]
+        out = np.zeros(np.broadcast_shapes(x.shape, np.shape(lam)))
+        if self.reading == "signed":
+            av, ar = np.abs(v), np.abs(r)
+            out[..., 0] = 2 * av * a[..., 0] + ar * a[..., 2] + np.sign(v) * r * a[..., 3]
+            out[..., 1] = 2 * ar * a[..., 1] + v * np.sign(r) * a[..., 2] + av * a[..., 3]
+        else:
+            out[..., 0] = 2 * v * a[..., 0] + r * (a[..., 2] + a[..., 3])
+            out[..., 1] = 2 * r * a[..., 1] + v * (a[..., 2] + a[..., 3])
+        return out
+
     def sway_yaw_acceleration(self, v: float, r: float, rudder_rad: float,
                               d: float = 0.0) -> tuple[float, float]:
         """(v_dot, r_dot) of rows 1-2 of (7) in m/s^2 and rad/s^2.

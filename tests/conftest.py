@@ -1,0 +1,27 @@
+"""Shared fixtures: the paper's numbers, copied from the paper (eq. (32)) as test data."""
+
+import numpy as np
+import pytest
+
+#: Riccati solution printed as eq. (32).
+PAPER_P = np.array([[6.5444, -13.9363, 3.1885, 0.2422],
+                    [-13.9363, 79.6598, -56.8132, -10.5478],
+                    [3.1885, -56.8132, 56.9366, 13.1293],
+                    [0.2422, -10.5478, 13.1293, 5.2210]])
+#: Sylvester solution printed as eq. (32), columns w = [v1, v2, v1', v2'].
+PAPER_PBAR = np.array([[-1.2713, -0.6152, -11.2055, -5.4904],
+                       [19.5865, 9.1021, 57.4458, 30.7596],
+                       [-19.6954, -9.5852, -34.9479, -20.9735],
+                       [-4.5788, -2.4965, -4.2104, -3.4488]])
+PAPER_FREQS = np.array([0.6320, 1.0470])
+PAPER_GAINS = np.array([12.0638, 16.0068])
+
+
+@pytest.fixture
+def paper_design():
+    from odrc.design import design_odrc
+    from odrc.model import printed_model
+    from odrc.waves import exosystem
+
+    F, H = exosystem(PAPER_FREQS, PAPER_GAINS)
+    return design_odrc(printed_model("signed"), np.eye(4), 5.0, F, H)

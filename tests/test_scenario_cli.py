@@ -1,0 +1,95 @@
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import PAPER_P
+from odrc.errors import ConfigError
+from odrc.scenario import load_scenario, scenario_from_dict, shipped_scenarios
+
+
+def run_cli(*args, timeout=120):
+    return subprocess.run([sys.executable, "-m", "odrc", *args], capture_output=True, text=True, timeout=timeout)
+
+
+def test_paper_scenario_is_shipped_and_states_its_reading():
+    sc = load_scenario("paper")
+    assert sc.get("model", "kind") == "printed"
+    assert sc.get("model", "reading") in ("signed", "squares")
+    assert sc.R == 5.0 and np.array_equal(sc.Q, np.eye(4))
+    assert sc.get("wave", "gains") == [12.0638, 16.0068]
+    assert "paper" in shipped_scenarios()
+
+
+@pytest.mark.parametrize("raw, message", [
+    ({"wave": {"gammma": 2.0}}, "wave.gammma: unknown key; accepted keys are spectrum"),
+    ({"wave": {"gamma": 9.0}}, r"wave.gamma = 9.0: expected a number in \[1, 7\]"),
+    ({"wave": {"components": 2.5}}, r"wave.components = 2.5: expected an integer in \[1, 200\]"),
+    ({"model": {"reading": "cubes"}}, "model.reading = 'cubes': expected one of signed, squares"),
+    ({"weights": {"R": -1}}, r"weights.R = -1: expected a number in \(0, 1e\+06\]"),
+    ({"weights": {"Q_diag": [1, 1]}}, "weights.Q_diag = \\[1, 1\\]: expected a list of 4 numbers"),
+    ({"run": {"duration_s": "long"}}, "run.duration_s = 'long': expected a number"),
+    ({"plant": {"start_depth_m": 30.0}}, "plant.start_depth_m = 30.0: expected a depth above the seabed"),
+    ({"sea": {}}, r"\[sea\]: unknown section"),
+    ({"wave": {"frequencies_rad_s": [0.5, 0.5]}}, "expected distinct frequencies"),
+    ({"reference": {"steps": [[10, 0], [5, 30]]}}, "expected times in increasing order"),
+])
+def test_bad_scenarios_are_refused_with_one_line(raw, message):
+    with pytest.raises(ConfigError, match=message) as info:
+        scenario_from_dict(raw)
+    assert "\n" not in str(info.value)
+
+
+def test_overrides_revalidate():
+    sc = load_scenario("paper")
+    sc2 = sc.with_overrides({"initial": {"heading_error_deg": 30.0}})
+    assert sc2.x0[2] == pytest.approx(np.radians(30.0))
+    with pytest.raises(ConfigError, match="initial.heading_error_deg = 400"):
+        sc.with_overrides({"initial": {"heading_error_deg": 400}})
+
+
+def test_cli_design_json_has_every_key_and_the_paper_P():
+    out = run_cli("design", "--json")
+    assert out.returncode == 0, out.stderr
+    rep = json.loads(out.stdout)
+    for key in ("A", "B", "D", "Q", "R", "P", "Pbar", "K", "Kw", "L", "F", "H", "closed_loop_poles", "observer_poles"):
+        assert key in rep
+    np.testing.assert_allclose(rep["P"], PAPER_P, atol=1e-4)
+    assert all(re < 0 for re, _ in rep["closed_loop_poles"])
+    assert len(rep["observer_poles"]) == 4
+
+
+def test_cli_design_tables():
+    out = run_cli("design")
+    assert out.returncode == 0 and "Pbar (4x4)" in out.stdout and "observer poles" in out.stdout
+
+
+def test_cli_approx_json(tmp_path):
+    scen = tmp_path / "short.toml"
+    scen.write_text('[approx]\nhorizon_s = 20.0\ndt_s = 0.02\n[wave]\nfrequencies_rad_s = [0.632, 1.047]\n'
+                    'gains = [1.0, 1.5]\n[initial]\nheading_error_deg = 20.0\n')
+    out = run_cli("approx", "--scenario", str(scen), "--iterations", "3", "--json")
+    assert out.returncode == 0, out.stderr
+    rep = json.loads(out.stdout)
+    assert set(rep) >= {"x0", "w0", "horizon_s", "dt_s", "J", "dJ", "wall_s"}
+    assert len(rep["J"]) == 3 and len(rep["dJ"]) == 2
+    assert rep["horizon_s"] == 20.0 and rep["dt_s"] == 0.02
+    assert rep["x0"][2] == pytest.approx(np.radians(20.0))
+    assert all(j is not None and j > 0 for j in rep["J"])
+
+
+def test_cli_bad_input_is_one_line_and_exit_2(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[wave]\nsignificant_height_m = -3\n")
+    out = run_cli("design", "--scenario", str(bad))
+    assert out.returncode == 2
+    assert out.stderr.strip().count("\n") == 0
+    assert "wave.significant_height_m = -3: expected a number in [0, 20]" in out.stderr
+    out = run_cli("design", "--scenario", "no-such-scenario")
+    assert out.returncode == 2 and "unknown; expected a file path or one of" in out.stderr
+    broken = tmp_path / "broken.toml"
+    broken.write_text("[wave\n")
+    out = run_cli("design", "--scenario", str(broken))
+    assert out.returncode == 2 and "not valid TOML" in out.stderr

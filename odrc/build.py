@@ -66,9 +66,15 @@ def nominal_heading_rad(sc: Scenario) -> float:
     return psi_ref - math.radians(sc.sections["initial"]["heading_error_deg"])
 
 
-def build_sea(sc: Scenario) -> Sea:
-    """Components of eq. (11) and the exosystem frequencies and gains of (13)-(15)."""
-    w = sc.sections["wave"]
+def build_sea(sc: Scenario, seed: int | None = None) -> Sea:
+    """Components of eq. (11) and the exosystem frequencies and gains of (13)-(15).
+
+    ``seed`` replaces the scenario's ``wave.seed`` (random phases) when given; phases the
+    scenario states explicitly are kept.
+    """
+    w = dict(sc.sections["wave"])
+    if seed is not None:
+        w["seed"] = seed
     speed = sc.sections["model"]["speed_m_s"]
     direction = math.radians(w["direction_deg"])
     empty = np.zeros(0)
@@ -121,3 +127,31 @@ def initial_wave_state(sc: Scenario, sea: Sea | None = None) -> np.ndarray:
     """w(0) = scale [cos eps_i, -omega_i sin eps_i] (unit oscillators, see :mod:`odrc.waves`)."""
     sea = build_sea(sc) if sea is None else sea
     return sc.sections["initial"]["wave_state_scale"] * waves.exosystem_state(0.0, sea.design_frequencies, sea.phases)
+
+
+def run_seeds(seed: int | None) -> dict[str, int | None]:
+    """Seeds of the random parts of a run derived from one run seed (None: the scenario's own)."""
+    if seed is None:
+        return {"wave": None, "current": None, "sensors": None}
+    return {"wave": seed, "current": seed + 1, "sensors": seed + 2}
+
+
+def build_plant_config(sc: Scenario, seed: int | None = None, sea: Sea | None = None):
+    """The :class:`odrc.plant.PlantConfig` of a scenario (imports the plant, hence MuJoCo)."""
+    from .current import CurrentConfig
+    from .plant import PlantConfig, WaveConfig
+
+    seeds = run_seeds(seed)
+    sea = build_sea(sc, seeds["wave"]) if sea is None else sea
+    c, r, p, ini = (sc.sections[k] for k in ("current", "rudder", "plant", "initial"))
+    current = CurrentConfig(speed_m_s=c["speed_m_s"], direction_rad=math.radians(c["direction_deg"]),
+                            speed_std_m_s=c["variation_std_m_s"], direction_std_rad=math.radians(c["direction_std_deg"]),
+                            time_constant_s=c["variation_time_constant_s"],
+                            seed=c["seed"] if seeds["current"] is None else seeds["current"])
+    wave = WaveConfig(frequencies_rad_s=tuple(sea.omega), gains=tuple(sea.gains), phases_rad=tuple(sea.phases),
+                      direction_rad=sea.direction_rad, encounter=sea.encounter)
+    return PlantConfig(model=build_model(sc), physics_dt_s=p["physics_dt_s"], integrator=p["integrator"],
+                       wave=wave, current=current, rudder_limit_rad=math.radians(r["limit_deg"]),
+                       rudder_rate_rad_s=math.radians(r["rate_deg_s"]), seabed_depth_m=p["seabed_depth_m"],
+                       start_depth_m=p["start_depth_m"], psi0_rad=nominal_heading_rad(sc),
+                       v0_m_s=ini["sway_m_s"], r0_rad_s=math.radians(ini["yaw_rate_deg_s"]))

@@ -128,12 +128,15 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("scenarios", help="list the shipped scenarios")
     p.add_argument("--json", action="store_true")
 
+    from .runner_cli import add_run_commands
+
+    add_run_commands(sub)
     try:
-        from .runner_cli import add_run_commands
-    except ImportError:  # the runtime loop is optional for the mathematics
-        add_run_commands = None
-    if add_run_commands is not None:
-        add_run_commands(sub)
+        from hil.cli import add_hil_commands
+    except ImportError:  # pragma: no cover - the bridge ships with odrc; guard partial installs
+        add_hil_commands = None
+    if add_hil_commands is not None:
+        add_hil_commands(sub)
     return parser
 
 

@@ -161,7 +161,7 @@ SCHEMA: dict[str, dict[str, tuple[_Check, Any]]] = {
         "seed": (_int(0, 2**31 - 1), 2),
     },
     "rudder": {
-        "limit_deg": (_num(1.0, 90.0), 35.0),
+        "limit_deg": (_num(1.0, 89.0), 35.0),
         "rate_deg_s": (_num(0.1, 1000.0), 15.0),
     },
     "plant": {
@@ -169,6 +169,7 @@ SCHEMA: dict[str, dict[str, tuple[_Check, Any]]] = {
         "control_dt_s": (_num(1e-3, 1.0), 0.04),
         "seabed_depth_m": (_num(1.0, 1000.0), 20.0),
         "start_depth_m": (_num(0.5, 1000.0), 5.0),
+        "integrator": (_choice("rk4", "euler"), "rk4"),
     },
     "reference": {
         "heading_deg": (_num(-360.0, 360.0), 0.0),

@@ -1,0 +1,77 @@
+"""Heading-tracking metrics of a run, computed from its log columns (pure functions).
+
+Every metric is in SI units and radians.  ``J`` is the paper's average index (16) on the
+run: (1/T) int (x^T Q x + R delta^2) dt with x = [v, r, psi_e, psi_I] from the log and delta
+the actual rudder angle (the input the hull received).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import scipy.integrate
+
+#: Band around zero heading error that counts as settled (rad), 2 degrees.
+SETTLING_BAND_RAD = math.radians(2.0)
+
+#: The keys :func:`tracking_metrics` returns.
+TRACKING_KEYS = ("J", "rms_psi_e", "max_abs_psi_e", "iae_psi_e", "rms_rudder", "rms_rudder_rate",
+                 "saturated_fraction", "settling_time_s")
+
+
+def _rms(a: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(a)))) if a.size else float("nan")
+
+
+def settling_time(t: np.ndarray, psi_e: np.ndarray, psi_ref: np.ndarray,
+                  band_rad: float = SETTLING_BAND_RAD) -> float:
+    """Time (s) from the last change of the reference until |psi_e| stays inside ``band_rad``.
+
+    NaN when the error is outside the band at the end of the run (never settled).
+    """
+    if t.size == 0:
+        return float("nan")
+    changes = np.flatnonzero(np.abs(np.diff(psi_ref)) > 1e-12)
+    i0 = int(changes[-1] + 1) if changes.size else 0
+    outside = np.flatnonzero(np.abs(psi_e[i0:]) > band_rad)
+    if outside.size == 0:
+        return 0.0
+    last = i0 + int(outside[-1])
+    if last == t.size - 1:
+        return float("nan")
+    return float(t[last + 1] - t[i0])
+
+
+def tracking_metrics(log: dict[str, np.ndarray], Q: np.ndarray, R: float,
+                     rudder_limit_rad: float) -> dict[str, float]:
+    """The metrics of :data:`TRACKING_KEYS` from log columns.
+
+    Parameters
+    ----------
+    log : dict of arrays
+        Needs ``t, v, r, psi_e, psi_i, psi_ref, rudder, rudder_cmd``.
+    Q : (4, 4), R : float
+        Weights of index (16).
+    rudder_limit_rad : float
+        A row counts as saturated when |rudder_cmd| is at the limit.
+    """
+    t = np.asarray(log["t"], float)
+    out: dict[str, float] = {k: float("nan") for k in TRACKING_KEYS}
+    if t.size < 2:
+        return out
+    x = np.column_stack([log["v"], log["r"], log["psi_e"], log["psi_i"]])
+    rudder = np.asarray(log["rudder"], float)
+    psi_e = np.asarray(log["psi_e"], float)
+    T = t[-1] - t[0]
+    integrand = np.einsum("ni,ij,nj->n", x, Q, x) + R * rudder**2
+    out["J"] = float(scipy.integrate.trapezoid(integrand, t) / T)
+    out["rms_psi_e"] = _rms(psi_e)
+    out["max_abs_psi_e"] = float(np.max(np.abs(psi_e)))
+    out["iae_psi_e"] = float(scipy.integrate.trapezoid(np.abs(psi_e), t))
+    out["rms_rudder"] = _rms(rudder)
+    out["rms_rudder_rate"] = _rms(np.diff(rudder) / np.diff(t))
+    out["saturated_fraction"] = float(np.mean(np.abs(np.asarray(log["rudder_cmd"], float))
+                                              >= rudder_limit_rad * (1 - 1e-9)))
+    out["settling_time_s"] = settling_time(t, psi_e, np.asarray(log["psi_ref"], float))
+    return out

@@ -1,0 +1,205 @@
+"""Configuration of the MuJoCo plant: :class:`WaveConfig` and :class:`PlantConfig`.
+
+All angles in radians, all headings and directions NED (from north, positive towards east,
+i.e. clockwise seen from above).  Every field is checked on construction; a bad value raises
+:class:`odrc.errors.ConfigError` with one line naming the field, the value and the range.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from ..current import CurrentConfig
+from ..errors import ConfigError, check_range
+from ..model import SwayYawModel
+
+Encounter = Literal["none", "fixed", "follow"]
+ENCOUNTERS: tuple[str, ...] = ("none", "fixed", "follow")
+Integrator = Literal["rk4", "euler"]
+INTEGRATORS: tuple[str, ...] = ("rk4", "euler")
+
+
+def _float_tuple(name: str, values, low=None, high=None, low_open=False) -> tuple[float, ...]:
+    if values is None:
+        return ()
+    try:
+        arr = np.atleast_1d(np.asarray(values, dtype=float))
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name} = {values!r}: expected a sequence of numbers") from None
+    if arr.ndim != 1:
+        raise ConfigError(f"{name}: expected a 1-D sequence, got shape {arr.shape}")
+    return tuple(check_range(f"{name}[{i}]", x, low, high, low_open=low_open) for i, x in enumerate(arr))
+
+
+@dataclass(frozen=True)
+class WaveConfig:
+    """Wave disturbance d(t) = sum_i gain_i cos(theta_i), theta_i' = omega_e,i (eq. (11)).
+
+    Attributes
+    ----------
+    frequencies_rad_s : sequence of float
+        omega_i (rad/s, > 0): the *wave* (intrinsic) frequencies for ``encounter`` "fixed" and
+        "follow", the frequencies used as they are for "none".  Empty = calm water.
+    gains : sequence of float
+        Contribution of each unit oscillator to d, in the units of d (N for the coefficient
+        model, the paper's own unit for the printed one).  Same length as the frequencies.
+    phases_rad : sequence of float
+        eps_i = theta_i(0) (rad); empty = all zero.
+    direction_rad : float
+        Direction the waves propagate to (rad, NED).
+    encounter : {"none", "fixed", "follow"}
+        "none": omega_e,i = omega_i (the printed paper model gives frequencies that are
+        already encounter frequencies).  "fixed": omega_e,i = omega_i - omega_i^2 U / g cos(beta)
+        with U = PlantConfig speed and beta = ``fixed_encounter_angle_rad``
+        (:func:`odrc.waves.encounter_frequency`).  "follow": omega_e,i = omega_i - k_i (V . e),
+        k_i = omega_i^2 / g, V the hull's horizontal velocity relative to the water (waves ride
+        on a uniform current) and e the propagation direction: U cos(beta) with the actual
+        heading and speed, integrated with the hull state.
+    fixed_encounter_angle_rad : float or None
+        beta = wave direction - heading for "fixed"; None = ``direction_rad - psi0_rad``.
+    """
+
+    frequencies_rad_s: tuple[float, ...] = ()
+    gains: tuple[float, ...] = ()
+    phases_rad: tuple[float, ...] = ()
+    direction_rad: float = 0.0
+    encounter: Encounter = "none"
+    fixed_encounter_angle_rad: float | None = None
+
+    def __post_init__(self) -> None:
+        w = _float_tuple("wave.frequencies_rad_s", self.frequencies_rad_s, 0.0, 100.0, low_open=True)
+        g = _float_tuple("wave.gains", self.gains, -1e12, 1e12)
+        p = _float_tuple("wave.phases_rad", self.phases_rad, -1e3, 1e3)
+        if len(g) != len(w):
+            raise ConfigError(f"wave.gains: expected {len(w)} values like wave.frequencies_rad_s, got {len(g)}")
+        if not p:
+            p = (0.0,) * len(w)
+        if len(p) != len(w):
+            raise ConfigError(f"wave.phases_rad: expected {len(w)} values like wave.frequencies_rad_s (or none), got {len(p)}")
+        object.__setattr__(self, "frequencies_rad_s", w)
+        object.__setattr__(self, "gains", g)
+        object.__setattr__(self, "phases_rad", p)
+        object.__setattr__(self, "direction_rad", check_range("wave.direction_rad", self.direction_rad, -100.0, 100.0))
+        if self.encounter not in ENCOUNTERS:
+            raise ConfigError(f"wave.encounter = {self.encounter!r}: expected one of {', '.join(ENCOUNTERS)}")
+        if self.fixed_encounter_angle_rad is not None:
+            object.__setattr__(self, "fixed_encounter_angle_rad",
+                               check_range("wave.fixed_encounter_angle_rad", self.fixed_encounter_angle_rad, -100.0, 100.0))
+
+    @property
+    def n(self) -> int:
+        """Number of components."""
+        return len(self.frequencies_rad_s)
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    """Everything the MuJoCo plant needs for one run.
+
+    Attributes
+    ----------
+    model : SwayYawModel
+        Sway-yaw dynamics imposed on the hull (odrc.model.printed_model() or coefficient_model()).
+    speed_m_s : float or None
+        Surge speed u0 relative to the water that the speed hold keeps (m/s); None = the
+        model's ``speed_m_s``.  Must equal the model's speed (its matrices are linearised there).
+    physics_dt_s : float
+        MuJoCo timestep (s), (0, 0.05]; 0.004 s = 250 Hz, PX4's IMU rate.  Written into
+        ``model.opt.timestep``; everything else reads it back from there.
+    integrator : {"rk4", "euler"}
+        MuJoCo integrator.  RK4 (default) meets the 1e-3 validation; semi-implicit Euler does
+        not for the wave cases (see odrc.plant docs).
+    wave : WaveConfig
+    current : odrc.current.CurrentConfig
+    rudder_limit_rad : float
+        Servo angle limit (rad), (0, pi/2); default 35 deg.
+    rudder_rate_rad_s : float
+        Servo rate limit (rad/s), (0, 20]; default 15 deg/s.
+    seabed_depth_m : float
+        Depth of the seabed plane below the surface (m), (1, 1e4].
+    start_depth_m : float
+        Initial depth of the hull origin (m), [0, seabed_depth_m].
+    psi0_rad, v0_m_s, r0_rad_s : float
+        Initial NED heading (rad), sway relative to the water (m/s, + starboard) and yaw rate
+        (rad/s, + starboard).
+    speed_time_constant_s : float
+        Time constant of the first-order surge speed hold (thrust minus drag) (s).
+    roll_period_s, pitch_period_s : float
+        Natural periods of the roll and pitch restoring (s); equivalent BG = (2 pi / T)^2 I / W.
+    roll_pitch_damping_ratio : float
+        Damping ratio of roll and pitch, (0, 2].
+    heave_time_constant_s : float
+        Time constant of the linear heave damping (s).
+    net_buoyancy_n : float
+        Buoyancy minus weight (N); 0 = neutrally buoyant, < 0 sinks.
+    """
+
+    model: SwayYawModel
+    speed_m_s: float | None = None
+    physics_dt_s: float = 0.004
+    integrator: Integrator = "rk4"
+    wave: WaveConfig = field(default_factory=WaveConfig)
+    current: CurrentConfig = field(default_factory=CurrentConfig)
+    rudder_limit_rad: float = math.radians(35.0)
+    rudder_rate_rad_s: float = math.radians(15.0)
+    seabed_depth_m: float = 20.0
+    start_depth_m: float = 5.0
+    psi0_rad: float = 0.0
+    v0_m_s: float = 0.0
+    r0_rad_s: float = 0.0
+    speed_time_constant_s: float = 2.0
+    roll_period_s: float = 6.0
+    pitch_period_s: float = 8.0
+    roll_pitch_damping_ratio: float = 0.7
+    heave_time_constant_s: float = 3.0
+    net_buoyancy_n: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.model, SwayYawModel):
+            raise ConfigError(f"model = {type(self.model).__name__}: expected an odrc.model.SwayYawModel")
+        speed = self.model.speed_m_s if self.speed_m_s is None else self.speed_m_s
+        speed = check_range("speed_m_s", speed, 0.0, 20.0, low_open=True)
+        if abs(speed - self.model.speed_m_s) > 1e-9:
+            raise ConfigError(f"speed_m_s = {self.speed_m_s!r}: expected the model's speed "
+                              f"{self.model.speed_m_s:g} (its matrices are linearised there)")
+        set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
+        set_("speed_m_s", speed)
+        set_("physics_dt_s", check_range("physics_dt_s", self.physics_dt_s, 0.0, 0.05, low_open=True))
+        if self.integrator not in INTEGRATORS:
+            raise ConfigError(f"integrator = {self.integrator!r}: expected one of {', '.join(INTEGRATORS)}")
+        if not isinstance(self.wave, WaveConfig):
+            raise ConfigError(f"wave = {type(self.wave).__name__}: expected an odrc.plant.WaveConfig")
+        if not isinstance(self.current, CurrentConfig):
+            raise ConfigError(f"current = {type(self.current).__name__}: expected an odrc.current.CurrentConfig")
+        set_("rudder_limit_rad", check_range("rudder_limit_rad", self.rudder_limit_rad, 0.0, math.pi / 2,
+                                             low_open=True, high_open=True))
+        set_("rudder_rate_rad_s", check_range("rudder_rate_rad_s", self.rudder_rate_rad_s, 0.0, 20.0, low_open=True))
+        set_("seabed_depth_m", check_range("seabed_depth_m", self.seabed_depth_m, 1.0, 1e4, low_open=True))
+        set_("start_depth_m", check_range("start_depth_m", self.start_depth_m, 0.0, self.seabed_depth_m))
+        set_("psi0_rad", check_range("psi0_rad", self.psi0_rad, -100.0, 100.0))
+        set_("v0_m_s", check_range("v0_m_s", self.v0_m_s, -10.0, 10.0))
+        set_("r0_rad_s", check_range("r0_rad_s", self.r0_rad_s, -5.0, 5.0))
+        for k in ("speed_time_constant_s", "roll_period_s", "pitch_period_s", "heave_time_constant_s"):
+            set_(k, check_range(k, getattr(self, k), 0.0, 1e4, low_open=True))
+        set_("roll_pitch_damping_ratio", check_range("roll_pitch_damping_ratio", self.roll_pitch_damping_ratio,
+                                                     0.0, 2.0, low_open=True))
+        set_("net_buoyancy_n", check_range("net_buoyancy_n", self.net_buoyancy_n, -1e6, 1e6))
+
+    @property
+    def fixed_encounter_angle_rad(self) -> float:
+        """beta used by encounter "fixed" (rad)."""
+        a = self.wave.fixed_encounter_angle_rad
+        return self.wave.direction_rad - self.psi0_rad if a is None else a
+
+    def encounter_frequencies(self) -> np.ndarray:
+        """omega_e,i (rad/s) for "none" and "fixed"; for "follow", the values at u0 and psi0."""
+        from ..waves import encounter_frequency
+
+        w = np.array(self.wave.frequencies_rad_s, dtype=float)
+        if self.wave.encounter == "none":
+            return w
+        return encounter_frequency(w, self.speed_m_s, self.fixed_encounter_angle_rad)

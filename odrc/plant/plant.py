@@ -1,0 +1,340 @@
+"""The MuJoCo plant: hull, rudder servo, hydrodynamics, waves and current, stepped by the runner.
+
+Frames (see ``mjcf/auv.xml``): MuJoCo world NWU (x north, y west, z up), body FLU.  Every
+value in :class:`Measurement` except the raw sensor arrays is NED / FRD: x north, y east,
+z down (depth, positive below the surface), psi from north positive to starboard.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from ..current import Current
+from ..errors import SimulationError
+from .config import PlantConfig
+from .hydro import Hydrodynamics, PlantBusyError, installed
+
+_INTEGRATORS = {"rk4": mujoco.mjtIntegrator.mjINT_RK4, "euler": mujoco.mjtIntegrator.mjINT_EULER}
+_TWO_PI = 2.0 * math.pi
+
+
+def mjcf_path(name: str = "auv.xml") -> Path:
+    """Path of a shipped MJCF file: package ``odrc.mjcf`` if installed, else the checkout's ``mjcf/``."""
+    try:
+        ref = resources.files("odrc.mjcf") / name
+        if ref.is_file():
+            return Path(str(ref))
+    except (ModuleNotFoundError, TypeError):
+        pass
+    path = Path(__file__).resolve().parents[2] / "mjcf" / name
+    if not path.is_file():
+        raise FileNotFoundError(f"MJCF file {name!r} found neither in package odrc.mjcf nor at {path}")
+    return path
+
+
+def wrap_angle(a: float) -> float:
+    """a wrapped to [-pi, pi)."""
+    return (a + math.pi) % _TWO_PI - math.pi
+
+
+def load_model(config: PlantConfig) -> mujoco.MjModel:
+    """The hull model with the config's timestep, integrator, servo limits and seabed depth.
+
+    Servo gains are rescaled to the timestep: kp = J / dt^2 and hinge damping c = 2 J / dt
+    (critically damped, omega_n = 1 / dt) with J the hinge armature.
+    """
+    m = mujoco.MjModel.from_xml_path(str(mjcf_path()))
+    h = config.physics_dt_s
+    m.opt.timestep = h
+    m.opt.integrator = _INTEGRATORS[config.integrator]
+    act = m.actuator("rudder_servo").id
+    jnt = m.joint("rudder")
+    dof = int(jnt.dofadr[0])
+    J = float(m.dof_armature[dof])
+    kp = J / h**2
+    m.actuator_gainprm[act, 0] = kp
+    m.actuator_biasprm[act, 1] = -kp
+    m.dof_damping[dof] = 2.0 * J / h
+    m.actuator_ctrlrange[act] = (-config.rudder_rate_rad_s, config.rudder_rate_rad_s)
+    m.actuator_actrange[act] = (-config.rudder_limit_rad, config.rudder_limit_rad)
+    m.geom_pos[m.geom("seabed").id, 2] = -config.seabed_depth_m
+    return m
+
+
+def _ro(x) -> np.ndarray:
+    a = np.array(x, dtype=float)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """What the plant measures at time ``t`` (NED / FRD unless marked raw).
+
+    Attributes
+    ----------
+    t : float                    simulation time (s)
+    x, y, z : float              position: north, east, depth below the surface (m)
+    roll, pitch : float          NED Euler angles (rad), ZYX
+    psi : float                  heading (rad) wrapped to [-pi, pi)
+    psi_unwrapped : float        heading (rad), continuous since the start
+    u, v, w : float              body velocity relative to the water (m/s, FRD)
+    p, q, r : float              body angular rates (rad/s, FRD)
+    u_abs, v_abs, w_abs : float  body velocity over ground (m/s, FRD)
+    rudder : float               actual rudder joint angle (rad)
+    rudder_cmd : float           last commanded rudder angle after clipping (rad)
+    rudder_setpoint : float      servo setpoint after the rate limit (rad)
+    wave_d : float               wave disturbance d(t) (units of d)
+    current_n, current_e : float current velocity, north and east (m/s)
+    gyro, accel, mag : ndarray (3,)  raw MuJoCo sensors at the hull origin, body FLU
+                                 (rad/s; m/s^2 specific force incl. gravity; tesla)
+    quat : ndarray (4,)          raw orientation (w, x, y, z) of FLU in NWU
+    pos : ndarray (3,)           raw position in NWU (m)
+    vel : ndarray (3,)           raw velocimeter, body FLU (m/s)
+    linvel : ndarray (3,)        raw linear velocity in NWU (m/s)
+    """
+
+    t: float
+    x: float
+    y: float
+    z: float
+    roll: float
+    pitch: float
+    psi: float
+    psi_unwrapped: float
+    u: float
+    v: float
+    w: float
+    p: float
+    q: float
+    r: float
+    u_abs: float
+    v_abs: float
+    w_abs: float
+    rudder: float
+    rudder_cmd: float
+    rudder_setpoint: float
+    wave_d: float
+    current_n: float
+    current_e: float
+    gyro: np.ndarray
+    accel: np.ndarray
+    mag: np.ndarray
+    quat: np.ndarray
+    pos: np.ndarray
+    vel: np.ndarray
+    linvel: np.ndarray
+
+
+class Plant:
+    """The hull in MuJoCo with its hydrodynamics; a context manager.
+
+    Examples
+    --------
+    >>> from odrc.model import printed_model
+    >>> with Plant(PlantConfig(printed_model())) as plant:   # doctest: +SKIP
+    ...     plant.step(0.1, n_steps=250)
+    ...     m = plant.measurement()
+
+    ``step`` and ``measurement`` are only valid inside the ``with`` block, during which this
+    plant owns MuJoCo's (process-global) control callback and ``data.qfrc_applied``.
+    """
+
+    def __init__(self, config: PlantConfig) -> None:
+        if not isinstance(config, PlantConfig):
+            raise TypeError(f"config: expected a PlantConfig, got {type(config).__name__}")
+        self.config = config
+        self._model = load_model(config)
+        self._data = mujoco.MjData(self._model)
+        m, d = self._model, self._data
+        self.dt = float(m.opt.timestep)
+        self._hull = m.body("hull").id
+        self._rudder_qpos = int(m.jnt_qposadr[m.joint("rudder").id])
+        self._rudder_dof = int(m.jnt_dofadr[m.joint("rudder").id])
+        self._act = m.actuator("rudder_servo").id
+        self._sensor = {m.sensor(i).name: slice(int(m.sensor_adr[i]), int(m.sensor_adr[i] + m.sensor_dim[i]))
+                        for i in range(m.nsensor)}
+        self._current = Current(config.current)
+        self._current_varies = config.current.varying
+        self._hydro = Hydrodynamics(config, m, d, self._hull, self._rudder_qpos)
+        self._hydro.cn, self._hydro.ce = self._current.velocity()
+        self._rate = config.rudder_rate_rad_s
+        self._limit = config.rudder_limit_rad
+        self._cmd = 0.0
+        self._cm = None
+        self._dirty = True
+        self._reset_state()
+
+    # -- set-up ---------------------------------------------------------------------------
+    def _reset_state(self) -> None:
+        c, m, d = self.config, self._model, self._data
+        mujoco.mj_resetData(m, d)
+        yaw = -c.psi0_rad  # MuJoCo yaw about +z (NWU)
+        d.qpos[0:3] = (0.0, 0.0, -c.start_depth_m)
+        d.qpos[3:7] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
+        cn, ce = self._hydro.cn, self._hydro.ce
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        bx, by = c.speed_m_s, -c.v0_m_s  # body FLU, relative to the water
+        d.qvel[0:6] = (cy * bx - sy * by + cn, sy * bx + cy * by - ce, 0.0, 0.0, 0.0, -c.r0_rad_s)
+        self._psi_last = wrap_angle(c.psi0_rad)
+        self._psi_unwrapped = float(c.psi0_rad)
+
+    def __enter__(self) -> "Plant":
+        self._hydro.previous = mujoco.get_mjcb_control()
+        self._cm = installed(self._hydro.callback, owner=self)
+        self._cm.__enter__()
+        try:
+            mujoco.mj_forward(self._model, self._data)
+        except BaseException:
+            self._cm.__exit__(None, None, None)
+            self._cm = None
+            raise
+        self._dirty = False
+        return self
+
+    def __exit__(self, *exc) -> None:
+        cm, self._cm = self._cm, None
+        if cm is not None:
+            cm.__exit__(*exc)
+
+    def __repr__(self) -> str:
+        return f"<odrc Plant {self.config.model.name}/{self.config.model.reading} t={self.time:.3f}>"
+
+    def _check_active(self) -> None:
+        if self._cm is None:
+            raise PlantBusyError("this Plant is not active: use it inside `with Plant(config) as plant:`")
+
+    # -- public ---------------------------------------------------------------------------
+    @property
+    def model(self) -> mujoco.MjModel:
+        """The MjModel (for a viewer)."""
+        return self._model
+
+    @property
+    def data(self) -> mujoco.MjData:
+        """The MjData (for a viewer; do not write to it)."""
+        return self._data
+
+    @property
+    def time(self) -> float:
+        """Simulation time (s)."""
+        return float(self._data.time)
+
+    @property
+    def current(self) -> Current:
+        """The current process (read only use)."""
+        return self._current
+
+    def step(self, rudder_cmd_rad: float, n_steps: int = 1) -> None:
+        """Advance ``n_steps`` physics steps with the rudder commanded to ``rudder_cmd_rad``.
+
+        The command is clipped to +-rudder_limit_rad; the servo slews its setpoint towards
+        it at no more than rudder_rate_rad_s and the hinge tracks the setpoint (ramp lag
+        2 dt, no overshoot).
+        """
+        self._check_active()
+        cmd = float(rudder_cmd_rad)
+        if not math.isfinite(cmd):
+            raise SimulationError(f"rudder_cmd_rad = {rudder_cmd_rad!r}: expected a finite number")
+        lim = self._limit
+        cmd = lim if cmd > lim else (-lim if cmd < -lim else cmd)
+        self._cmd = cmd
+        m, d, hy, cur = self._model, self._data, self._hydro, self._current
+        h, rate = self.dt, self._rate
+        ctrl, act, qpos = d.ctrl, d.act, d.qpos
+        ia = self._act
+        varies = self._current_varies
+        follow, stage_b, proj, mj_step = hy.follow, hy.stage_b, hy.proj, mujoco.mj_step
+        t_end = d.time + n_steps * h
+        psi_last, psi_u = self._psi_last, self._psi_unwrapped
+        for _ in range(int(n_steps)):
+            u = (cmd - act[ia]) / h
+            ctrl[ia] = rate if u > rate else (-rate if u < -rate else u)
+            if varies:
+                nn, ne = cur.step(h)
+                hy.sn, hy.se = (nn - hy.cn) / h, (ne - hy.ce) / h
+            hy.t_k = d.time
+            hy.stage = 0
+            mj_step(m, d)
+            if follow:
+                hy.S += h * sum(bi * pi for bi, pi in zip(stage_b, proj))
+            hy.stage = None
+            if varies:
+                hy.cn, hy.ce = nn, ne
+                hy.sn = hy.se = 0.0
+            qw, qx, qy, qz = qpos[3:7].tolist()
+            psi = math.atan2(-2.0 * (qx * qy + qw * qz), 1.0 - 2.0 * (qy * qy + qz * qz))
+            dpsi = psi - psi_last
+            if dpsi > math.pi:
+                dpsi -= _TWO_PI
+            elif dpsi < -math.pi:
+                dpsi += _TWO_PI
+            psi_u += dpsi
+            psi_last = psi
+        self._psi_last, self._psi_unwrapped = psi_last, psi_u
+        self._dirty = True
+        if not (abs(d.time - t_end) < 0.5 * h and math.isfinite(psi_u) and np.isfinite(d.qvel).all()):
+            raise SimulationError(f"MuJoCo state blew up near t = {t_end:.3f} s (time {d.time:.3f}, "
+                                  f"qvel {d.qvel.tolist()}); the run cannot continue")
+
+    def _forward(self) -> None:
+        if self._dirty:
+            mujoco.mj_forward(self._model, self._data)
+            self._dirty = False
+
+    def measurement(self) -> Measurement:
+        """The state and the raw sensors now (see :class:`Measurement`)."""
+        self._check_active()
+        self._forward()
+        d, hy = self._data, self._hydro
+        x, y, zz = d.qpos[0:3].tolist()
+        R00, R01, R02, R10, R11, R12, R20, R21, R22 = d.xmat[self._hull].tolist()
+        vx, vy, vz, p, q, r = d.qvel[0:6].tolist()
+        cn, ce = hy.cn, hy.ce
+        ua = R00 * vx + R10 * vy + R20 * vz
+        va = R01 * vx + R11 * vy + R21 * vz
+        wa = R02 * vx + R12 * vy + R22 * vz
+        wx, wy = vx - cn, vy + ce
+        ur = R00 * wx + R10 * wy + R20 * vz
+        vr = R01 * wx + R11 * wy + R21 * vz
+        wr = R02 * wx + R12 * wy + R22 * vz
+        s = self._sensor
+        sd = d.sensordata
+        return Measurement(
+            t=float(d.time), x=x, y=-y, z=-zz,
+            roll=math.atan2(R21, R22), pitch=math.asin(max(-1.0, min(1.0, R20))),
+            psi=math.atan2(-R10, R00), psi_unwrapped=self._psi_unwrapped,
+            u=ur, v=-vr, w=-wr, p=p, q=-q, r=-r, u_abs=ua, v_abs=-va, w_abs=-wa,
+            rudder=float(d.qpos[self._rudder_qpos]), rudder_cmd=self._cmd,
+            rudder_setpoint=float(d.act[self._act]), wave_d=hy.d, current_n=cn, current_e=ce,
+            gyro=_ro(sd[s["gyro"]]), accel=_ro(sd[s["accel"]]), mag=_ro(sd[s["mag"]]),
+            quat=_ro(sd[s["quat"]]), pos=_ro(sd[s["pos"]]), vel=_ro(sd[s["vel"]]),
+            linvel=_ro(sd[s["linvel"]]))
+
+    def encounter_frequencies(self) -> np.ndarray:
+        """omega_e,i now (rad/s): constant for encounter "none"/"fixed", from the state for "follow"."""
+        hy = self._hydro
+        w = np.array(hy.omega, dtype=float)
+        if hy.follow:
+            w = w - np.array(hy.kappa) * hy.encounter_projection()
+        return w
+
+    def wave_phases(self) -> np.ndarray:
+        """theta_i now (rad)."""
+        return np.array(self._hydro.phases(self._data.time), dtype=float)
+
+    def wave_state(self) -> np.ndarray:
+        """True exosystem state w = [cos theta_i, d/dt cos theta_i] (2N,), eqs (13)-(15).
+
+        d/dt cos theta_i = -omega_e,i sin theta_i with the current encounter frequencies, so
+        that d = H w with H = [gains, 0].
+        """
+        th = self.wave_phases()
+        we = self.encounter_frequencies()
+        return np.concatenate([np.cos(th), -we * np.sin(th)])

@@ -1,0 +1,117 @@
+"""Pure reference integrator of the plant's planar motion (scipy, no MuJoCo).
+
+It integrates the same equations the MuJoCo plant imposes, written independently in the
+plant's own variables (NED / FRD):
+
+    u'  = (u0 - u) / tau_u                           surge speed hold, relative to the water
+    v', r' = SwayYawModel.sway_yaw_acceleration(v, r, delta(t), d)     rows 1-2 of (7)
+    psi' = r
+    x' = u cos psi - v sin psi + c_n(t)               north (m)
+    y' = u sin psi + v cos psi + c_e(t)               east (m)
+    theta_i' = omega_e,i                              wave phases, d = sum gain_i cos theta_i
+
+with omega_e,i constant ("none", "fixed") or omega_i - omega_i^2 / g (V_rel . e_wave)
+("follow").  Roll, pitch and heave stay at trim and are not integrated.  u, v are relative to
+the water: the current moves the position only.  ``delta(t)`` is the logged actual rudder
+angle (the plant's servo is not modelled here), so the comparison checks the hydrodynamics
+and the MuJoCo coupling, not the servo.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from ..current import Current
+from ..errors import SimulationError
+from ..model import GRAVITY_M_S2
+from .config import PlantConfig
+
+
+@dataclass(frozen=True)
+class ReferenceResult:
+    """Reference trajectory on ``t`` (shape (T,)); ``theta`` has shape (N, T)."""
+
+    t: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+    r: np.ndarray
+    psi: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    theta: np.ndarray
+    d: np.ndarray
+
+
+def sampled_current(config: PlantConfig, t_end: float) -> Callable[[float], tuple[float, float]]:
+    """(c_n, c_e)(t) as the plant sees it: the Current stepped at physics_dt_s, linear in between."""
+    cur = Current(config.current)
+    if not config.current.varying:
+        c = cur.velocity()
+        return lambda t: c
+    h = config.physics_dt_s
+    n = int(np.ceil(t_end / h)) + 2
+    samples = np.array([cur.velocity()] + [cur.step(h) for _ in range(n)])
+    tt = h * np.arange(n + 1)
+    return lambda t: (float(np.interp(t, tt, samples[:, 0])), float(np.interp(t, tt, samples[:, 1])))
+
+
+def reference_trajectory(config: PlantConfig, t_grid: np.ndarray, rudder_of_t: Callable[[float], float], *,
+                         current_of_t: Callable[[float], tuple[float, float]] | None = None,
+                         rtol: float = 1e-10, atol: float = 1e-12, max_step: float = 0.05) -> ReferenceResult:
+    """Integrate the plant's planar equations with ``solve_ivp`` (DOP853) on ``t_grid``.
+
+    Parameters
+    ----------
+    config : PlantConfig
+        Same config as the plant run (initial state, model, waves, current, speed hold).
+    t_grid : array (T,)
+        Increasing output times (s), t_grid[0] = start time (0 for a fresh plant).
+    rudder_of_t : callable t -> rad
+        Actual rudder angle, e.g. ``lambda t: np.interp(t, t_log, rudder_log)``.
+    current_of_t : callable t -> (c_n, c_e), optional
+        Default :func:`sampled_current` of the config (same seed, same stepping as the plant).
+    """
+    t_grid = np.asarray(t_grid, dtype=float)
+    if t_grid.ndim != 1 or t_grid.size < 2 or np.any(np.diff(t_grid) <= 0):
+        raise ValueError(f"t_grid: expected an increasing 1-D array of >= 2 times, got shape {t_grid.shape}")
+    model = config.model
+    wv = config.wave
+    n = wv.n
+    gains = np.array(wv.gains, dtype=float)
+    follow = wv.encounter == "follow"
+    omega = np.array(wv.frequencies_rad_s, dtype=float)
+    w_e = omega if follow else config.encounter_frequencies()
+    kappa = omega**2 / GRAVITY_M_S2
+    ex, ey = np.cos(wv.direction_rad), np.sin(wv.direction_rad)
+    u0, ku = config.speed_m_s, 1.0 / config.speed_time_constant_s
+    cur = sampled_current(config, float(t_grid[-1])) if current_of_t is None else current_of_t
+
+    def rhs(t: float, s: np.ndarray) -> np.ndarray:
+        u, v, r, psi = s[0], s[1], s[2], s[3]
+        th = s[6:]
+        d = float(gains @ np.cos(th)) if n else 0.0
+        vdot, rdot = model.sway_yaw_acceleration(v, r, float(rudder_of_t(t)), d)
+        cp, sp = np.cos(psi), np.sin(psi)
+        vn, ve = u * cp - v * sp, u * sp + v * cp
+        cn, ce = cur(t)
+        out = np.empty_like(s)
+        out[0] = ku * (u0 - u)
+        out[1], out[2], out[3] = vdot, rdot, r
+        out[4], out[5] = vn + cn, ve + ce
+        out[6:] = w_e - kappa * (vn * ex + ve * ey) if follow else w_e
+        return out
+
+    s0 = np.concatenate([[u0, config.v0_m_s, config.r0_rad_s, config.psi0_rad, 0.0, 0.0],
+                         np.array(wv.phases_rad, dtype=float)])
+    sol = solve_ivp(rhs, (t_grid[0], t_grid[-1]), s0, method="DOP853", t_eval=t_grid,
+                    rtol=rtol, atol=atol, max_step=max_step)
+    if not sol.success:
+        raise SimulationError(f"reference_trajectory: solve_ivp failed ({sol.message})")
+    y = sol.y
+    theta = y[6:]
+    d = gains @ np.cos(theta) if n else np.zeros(t_grid.size)
+    return ReferenceResult(t_grid, y[0], y[1], y[2], y[3], y[4], y[5], theta, d)

@@ -132,6 +132,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_run_commands(sub)
     try:
+        from .regress_cli import add_regress_commands
+    except ModuleNotFoundError as exc:  # until the regression suite lands
+        if exc.name != "odrc.regress_cli":
+            raise
+    else:
+        add_regress_commands(sub)
+    try:
         from hil.cli import add_hil_commands
     except ImportError:  # pragma: no cover - the bridge ships with odrc; guard partial installs
         add_hil_commands = None

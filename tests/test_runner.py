@@ -1,0 +1,149 @@
+"""The headless runner end to end: real MuJoCo, real files, real processes and signals."""
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from odrc.metrics import settling_time, tracking_metrics
+from odrc.recorder import LOG_COLUMNS, read_log
+from odrc.runner import run_scenario
+from odrc.scenario import load_scenario
+
+REQUIRED_COLUMNS = ("t, x, y, z, roll, pitch, psi, psi_ref, psi_e, psi_i, u, v, r, rudder_cmd, rudder, wave_d, "
+                    "current_u, current_v").split(", ")
+REQUIRED_METRICS = ("J", "rms_psi_e", "max_abs_psi_e", "iae_psi_e", "rms_rudder", "rms_rudder_rate",
+                    "saturated_fraction", "settling_time_s", "sim_s", "wall_s", "steps", "physics_dt_s", "rtf")
+
+
+def odrc(*args, **kw):
+    return subprocess.run([sys.executable, "-m", "odrc", *args], capture_output=True, text=True, timeout=300, **kw)
+
+
+def test_run_writes_log_metrics_and_figures(tmp_path):
+    out = tmp_path / "run"
+    res = odrc("run", "--scenario", "waves", "--controller", "lqr", "--duration", "12", "--seed", "3",
+               "--out", str(out))
+    assert res.returncode == 0, res.stderr
+    assert "rms heading error" in res.stdout
+    log = read_log(out / "log.csv")
+    assert all(c in log for c in REQUIRED_COLUMNS)
+    assert log["t"][0] == 0.0 and log["t"][-1] == pytest.approx(12.0)
+    np.testing.assert_allclose(np.diff(log["t"]), 0.04, atol=1e-9)           # one row per control period
+    np.testing.assert_allclose(log["psi_e"], np.remainder(log["psi_ref"] - log["psi"] + np.pi, 2 * np.pi) - np.pi,
+                               atol=1e-12)
+    assert np.any(log["wave_d"] != 0) and np.any(log["current_u"] != 0)
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert all(k in metrics for k in REQUIRED_METRICS)
+    assert metrics["status"] == "completed" and metrics["steps"] == 3000 and metrics["physics_dt_s"] == 0.004
+    assert metrics["rms_psi_e"] == pytest.approx(np.sqrt(np.mean(log["psi_e"] ** 2)))
+    for name in ("heading.png", "states.png", "rudder.png", "wave.png", "track.png"):
+        assert (out / name).stat().st_size > 10_000
+
+
+def test_same_seed_same_log_other_seed_other_log(tmp_path):
+    sc = load_scenario("waves")
+    a = run_scenario(sc, controller="pid", duration_s=8, seed=5, out_dir=tmp_path / "a", plots=False, progress=False)
+    b = run_scenario(sc, controller="pid", duration_s=8, seed=5, out_dir=tmp_path / "b", plots=False, progress=False)
+    c = run_scenario(sc, controller="pid", duration_s=8, seed=6, out_dir=tmp_path / "c", plots=False, progress=False)
+    assert a.log_path.read_bytes() == b.log_path.read_bytes()
+    assert a.log_path.read_bytes() != c.log_path.read_bytes()
+
+
+def test_ctrl_c_keeps_the_log(tmp_path):
+    out = tmp_path / "long"
+    proc = subprocess.Popen([sys.executable, "-m", "odrc", "run", "--scenario", "waves", "--duration", "5000",
+                             "--out", str(out), "--no-plots"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    log_path = out / "log.csv"
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        if log_path.exists() and log_path.read_text().count("\n") > 200:
+            break
+        time.sleep(0.1)
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stderr
+    assert "interrupted" in stdout
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["status"] == "interrupted"
+    text = log_path.read_text()
+    assert text.endswith("\n")
+    log = read_log(log_path)
+    assert len(log["t"]) == metrics["rows"] > 200
+    assert 0 < metrics["sim_s"] < 5000
+
+
+def test_sigterm_keeps_the_log(tmp_path):
+    out = tmp_path / "term"
+    proc = subprocess.Popen([sys.executable, "-m", "odrc", "run", "--scenario", "calm", "--controller", "lqr",
+                             "--duration", "5000", "--out", str(out), "--no-plots"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and not ((out / "log.csv").exists()
+                                                and (out / "log.csv").read_text().count("\n") > 50):
+        time.sleep(0.1)
+    proc.send_signal(signal.SIGTERM)
+    proc.communicate(timeout=60)
+    assert proc.returncode == 130
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["status"] == "interrupted" and metrics["rows"] == len(read_log(out / "log.csv")["t"])
+
+
+def test_blow_up_stops_with_a_clear_message_and_keeps_the_log(tmp_path):
+    # The printed f read as plain squares has a finite escape: a rudder step sends v below
+    # -0.116 m/s and the sway runs away.
+    scen = tmp_path / "escape.toml"
+    scen.write_text('[model]\nkind = "printed"\nreading = "squares"\n[wave]\nspectrum = "none"\n'
+                    '[rudder]\nlimit_deg = 35.0\n')
+    out = tmp_path / "escape"
+    res = odrc("run", "--scenario", str(scen), "--controller", "step", "--duration", "200", "--out", str(out),
+               "--no-plots")
+    assert res.returncode == 1
+    assert "runaway state" in res.stdout or "non-finite" in res.stdout
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["status"] == "diverged" and metrics["sim_s"] < 200
+    assert len(read_log(out / "log.csv")["t"]) == metrics["rows"] > 10
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--duration", "-5"], "--duration = -5.0: expected a number of seconds > 0"),
+    (["--seed", "-1"], "--seed = -1: expected an integer >= 0"),
+    (["--scenario", "atlantis"], "scenario = 'atlantis': unknown"),
+])
+def test_bad_run_input_is_one_line_exit_2(args, message, tmp_path):
+    res = odrc("run", *args, "--out", str(tmp_path / "x"))
+    assert res.returncode == 2
+    assert message in res.stderr and res.stderr.strip().count("\n") == 0
+    assert not (tmp_path / "x").exists()
+
+
+def test_view_without_display_says_so():
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    res = odrc("view", env=env)
+    assert res.returncode == 2 and "needs a display" in res.stderr
+
+
+def test_metrics_on_a_known_log():
+    t = np.linspace(0.0, 10.0, 1001)
+    psi_ref = np.where(t >= 2.0, 0.5, 0.0)
+    psi_e = np.where(t >= 2.0, 0.5 * np.exp(-(t - 2.0)), 0.0)
+    log = {"t": t, "v": np.zeros_like(t), "r": np.zeros_like(t), "psi_e": psi_e, "psi_i": np.zeros_like(t),
+           "psi_ref": psi_ref, "rudder": np.full_like(t, 0.1), "rudder_cmd": np.where(t < 5, 0.6, 0.1)}
+    m = tracking_metrics(log, np.eye(4), 5.0, rudder_limit_rad=0.6)
+    # |psi_e| = 0.5 e^-(t-2) falls below 2 deg at t - 2 = ln(0.5 / 0.0349) = 2.66 s
+    assert m["settling_time_s"] == pytest.approx(math.log(0.5 / math.radians(2.0)), abs=0.011)
+    assert m["saturated_fraction"] == pytest.approx(0.5, abs=0.001)
+    assert m["rms_rudder"] == pytest.approx(0.1) and m["rms_rudder_rate"] == 0.0
+    assert m["max_abs_psi_e"] == pytest.approx(0.5)
+    assert m["iae_psi_e"] == pytest.approx(np.trapezoid(np.abs(psi_e), t))
+    assert m["iae_psi_e"] == pytest.approx(0.5 * (1 - math.exp(-8.0)), abs=0.003)  # the step adds dt / 4
+    assert m["J"] == pytest.approx(np.trapezoid(psi_e**2 + 5 * 0.01, t) / 10.0)
+    assert math.isnan(settling_time(t, np.ones_like(t), np.zeros_like(t)))
+    assert LOG_COLUMNS[:len(REQUIRED_COLUMNS)] == tuple(REQUIRED_COLUMNS)

@@ -1,0 +1,79 @@
+"""LQR heading controller: the feedback part u = -K x of the ODRC law, no wave feed-forward."""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Callable
+
+import numpy as np
+
+from ..design import OdrcDesign, solve_riccati
+from .base import (DEFAULT_RUDDER_LIMIT_RAD, HeadingIntegrator, as_gain_row, check_rudder_limit,
+                   check_time, clip, heading_error)
+from .reference import as_reference
+
+
+def reduced_gain(design: OdrcDesign) -> np.ndarray:
+    """K (3,) of the LQR on [v, r, psi_e] without the integral state.
+
+    Solves the Riccati equation (20) for A[:3, :3], B[:3], Q[:3, :3] and the same R, and
+    returns R^-1 B^T P.  A - B K is then Hurwitz on the 3-state model (checked by
+    :func:`odrc.design.solve_riccati`).
+    """
+    A, B = design.model.A[:3, :3], design.model.B[:3]
+    P3 = solve_riccati(A, B, design.Q[:3, :3], design.R)
+    return np.linalg.solve(design.R, B.reshape(1, -1) @ P3).reshape(-1)
+
+
+class LqrController:
+    """u = -K x with x = [v, r, psi_e, psi_I] and K = R^-1 B^T P of (20), clipped to the rudder limit.
+
+    Parameters
+    ----------
+    design : OdrcDesign
+        Supplies K (the same K as the ODRC law) and the model.
+    reference : float, list of (t_s, psi_rad) or callable
+        Heading reference psi_ref(t) (rad).
+    integral : bool
+        True: K of the 4-state model, psi_I integrated with anti-windup
+        (:class:`~odrc.controllers.base.HeadingIntegrator`).  False: K of the 3-state model
+        [v, r, psi_e] (:func:`reduced_gain`), no integral; a constant disturbance then leaves
+        a steady heading error.
+    rudder_limit_rad : float
+        |command| limit (rad), default 35 deg.
+    """
+
+    def __init__(self, design: OdrcDesign, reference: Any = 0.0, *, integral: bool = True,
+                 rudder_limit_rad: float = DEFAULT_RUDDER_LIMIT_RAD, name: str | None = None) -> None:
+        self.design = design
+        self.reference: Callable[[float], float] = as_reference(reference)
+        self.integral = bool(integral)
+        self.rudder_limit_rad = check_rudder_limit(rudder_limit_rad)
+        if self.integral:
+            self.K = as_gain_row("design.K", design.K, 4)
+        else:
+            self.K = np.concatenate([reduced_gain(design), [0.0]])
+        self.name = name or ("lqr" if self.integral else "lqr-nointegral")
+        self._integrator = HeadingIntegrator()
+        self.reset()
+
+    def reset(self) -> None:
+        self._integrator.reset()
+        self._t: float | None = None
+        self.x = np.zeros(4)
+
+    @property
+    def psi_I(self) -> float:
+        """The integral state (rad s)."""
+        return self._integrator.value
+
+    def update(self, t: float, meas: Any) -> float:
+        t = check_time(self.name, t, self._t)
+        self._t = t
+        e = heading_error(self.reference(t), float(meas.psi))
+        x = np.array([float(meas.v), float(meas.r), e, 0.0])
+        u_rest = -float(self.K[:3] @ x[:3])
+        if self.integral:
+            x[3] = self._integrator.update(t, e, u_rest, -float(self.K[3]), self.rudder_limit_rad)
+        self.x = x
+        return clip(u_rest - float(self.K[3]) * x[3], self.rudder_limit_rad)

@@ -113,7 +113,7 @@ def simulate(design, make, T, *, wave_scale=1.0, d_const=0.0, psi0=0.0, substeps
         rudder = ctrl.update(t, meas)
         w_hat = getattr(ctrl, "w_hat", None)
         out["w_err"][i] = np.linalg.norm(w_hat - exosystem_state(t, FREQS, PHASES) * wave_scale) \
-            if w_hat is not None else np.nan
+            if w_hat is not None and w_hat.size else np.nan
         for key, val in (("t", t), ("v", s[0]), ("r", s[1]), ("psi", s[2]), ("rudder", rudder), ("d", meas.wave_d)):
             out[key][i] = val
         for j in range(substeps):
@@ -487,3 +487,13 @@ def test_no_mujoco_or_plant_imports():
                 names = [("." * node.level) + (node.module or "")]
             for n in names:
                 assert "mujoco" not in n and "plant" not in n, f"{path.name} imports {n}"
+
+
+@pytest.mark.parametrize("name", ["odrc", "odrc-oracle"])
+def test_odrc_in_calm_water_has_no_exosystem_and_tracks(name):
+    calm = design_odrc(printed_model("signed"), np.eye(4), 5.0, np.zeros((0, 0)), np.zeros((1, 0)))
+    ref = HeadingReference([(0.0, 0.0), (1.0, math.radians(20.0))])
+    ctrl = make_controller(name, calm, dt=DT, reference=ref, wave_state=lambda: np.zeros(0), rudder_limit_rad=INF)
+    run = simulate(calm, lambda ws: ctrl, 80.0, wave_scale=0.0)
+    assert ctrl.w_hat.shape == (0,)
+    assert abs(run.psi_e(ref)[-1]) < 1e-3

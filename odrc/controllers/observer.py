@@ -111,12 +111,14 @@ class WaveObserver:
         if not (F.shape[0] == F.shape[1] == H.shape[1] == L.shape[0]):
             raise ConfigError(f"observer: expected F (n, n), H (1, n), L (n, 1), got {F.shape}, {H.shape}, {L.shape}")
         self._Ao = F - L @ H
-        if np.max(np.linalg.eigvals(self._Ao).real) >= 0.0:
+        # Calm water has no exosystem (n = 0): the observer then estimates nothing.
+        if self._Ao.size and np.max(np.linalg.eigvals(self._Ao).real) >= 0.0:
             raise DesignError("observer (28): F - L H is not Hurwitz")
         self._L = L[:, 0]
         self.dt = float(dt)
         self._cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
-        self._matrices(self.dt)
+        if self._Ao.size:
+            self._matrices(self.dt)
         self.reset()
 
     def _matrices(self, h: float) -> tuple[np.ndarray, np.ndarray]:
@@ -135,6 +137,8 @@ class WaveObserver:
 
     def step(self, d_held: float, h: float) -> np.ndarray:
         """Advance w_hat by h (s) with d held at ``d_held``; returns the new w_hat."""
+        if not self.w_hat.size:
+            return self.w_hat
         Phi, GL = self._matrices(h)
         self.w_hat = Phi @ self.w_hat + GL * d_held
         return self.w_hat

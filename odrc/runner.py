@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any, Iterator, TextIO
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from .build import build_design, build_plant_config, build_sea, run_seeds
 from .errors import ConfigError, SimulationError
@@ -180,7 +181,9 @@ def run_scenario(sc: Scenario, *, controller: str | None = None, duration_s: flo
     reference = HeadingReference(heading_reference(sc))
     out = Path(out_dir) if out_dir is not None else default_out_dir(sc, name)
 
-    with Plant(pcfg) as plant:
+    # The loop's matrices are 4x4 to 20x20: BLAS threads only add overhead (25 % here) and
+    # oversubscribe the cores when sweeps run one process per core.
+    with threadpool_limits(limits=1, user_api="blas"), Plant(pcfg) as plant:
         ctrl = make_controller(name, design, dt=control_dt, reference=reference, wave_state=plant.wave_state,
                                rudder_limit_rad=pcfg.rudder_limit_rad, **(controller_options or {}))
         rec = RunRecorder(out, Q=design.Q, R=float(design.R[0, 0]), rudder_limit_rad=pcfg.rudder_limit_rad,

@@ -105,6 +105,29 @@ def installed(callback: Callable, owner: object) -> Iterator[None]:
             _owner = None
 
 
+def compile_model(compile_fn: Callable[[], mujoco.MjModel]) -> mujoco.MjModel:
+    """Run ``compile_fn`` (e.g. ``MjModel.from_xml_path``) with no Python control callback set.
+
+    MuJoCo's Python bindings cannot call a Python callback with the compiler's internal
+    mjData, so compiling while one is installed fails ("engine error: Python exception
+    raised").  A foreign callback is suspended for the compile (under the module lock) and
+    restored; while an odrc plant holds the callback, compiling is refused instead, because
+    suspending it could drop the plant's hydrodynamics for a step in another thread.
+    """
+    with _lock:
+        if _owner is not None:
+            raise PlantBusyError(f"cannot compile a MuJoCo model while an odrc plant ({_owner!r}) holds the "
+                                 "global control callback; build models before `with Plant(...)`")
+        previous = mujoco.get_mjcb_control()
+        if previous is None:
+            return compile_fn()
+        mujoco.set_mjcb_control(None)
+        try:
+            return compile_fn()
+        finally:
+            mujoco.set_mjcb_control(previous)
+
+
 def active_owner() -> object | None:
     """The object whose callback is installed, or None."""
     return _owner

@@ -18,7 +18,7 @@ import numpy as np
 from ..current import Current
 from ..errors import SimulationError
 from .config import PlantConfig
-from .hydro import Hydrodynamics, PlantBusyError, installed
+from .hydro import Hydrodynamics, PlantBusyError, compile_model, installed
 
 _INTEGRATORS = {"rk4": mujoco.mjtIntegrator.mjINT_RK4, "euler": mujoco.mjtIntegrator.mjINT_EULER}
 _TWO_PI = 2.0 * math.pi
@@ -46,10 +46,13 @@ def wrap_angle(a: float) -> float:
 def load_model(config: PlantConfig) -> mujoco.MjModel:
     """The hull model with the config's timestep, integrator, servo limits and seabed depth.
 
+    Raises :class:`PlantBusyError` while a plant is active (see :func:`hydro.compile_model`).
+
     Servo gains are rescaled to the timestep: kp = J / dt^2 and hinge damping c = 2 J / dt
     (critically damped, omega_n = 1 / dt) with J the hinge armature.
     """
-    m = mujoco.MjModel.from_xml_path(str(mjcf_path()))
+    path = str(mjcf_path())
+    m = compile_model(lambda: mujoco.MjModel.from_xml_path(path))
     h = config.physics_dt_s
     m.opt.timestep = h
     m.opt.integrator = _INTEGRATORS[config.integrator]
@@ -87,6 +90,8 @@ class Measurement:
     u, v, w : float              body velocity relative to the water (m/s, FRD)
     p, q, r : float              body angular rates (rad/s, FRD)
     u_abs, v_abs, w_abs : float  body velocity over ground (m/s, FRD)
+    v_dot, r_dot : float         sway acceleration relative to the water (m/s^2, d/dt of v)
+                                 and yaw acceleration (rad/s^2), from MuJoCo's qacc at t
     rudder : float               actual rudder joint angle (rad)
     rudder_cmd : float           last commanded rudder angle after clipping (rad)
     rudder_setpoint : float      servo setpoint after the rate limit (rad)
@@ -117,6 +122,8 @@ class Measurement:
     u_abs: float
     v_abs: float
     w_abs: float
+    v_dot: float
+    r_dot: float
     rudder: float
     rudder_cmd: float
     rudder_setpoint: float
@@ -304,6 +311,9 @@ class Plant:
         ur = R00 * wx + R10 * wy + R20 * vz
         vr = R01 * wx + R11 * wy + R21 * vz
         wr = R02 * wx + R12 * wy + R22 * vz
+        # nu_r' = R^T (V' - v_c') - omega x nu_r (FLU); v_c' = slope, zero between steps
+        ax, ay, az, _, _, rdot_flu, _ = d.qacc.tolist()
+        vdot_flu = R01 * ax + R11 * ay + R21 * az - (r * ur - p * wr)
         s = self._sensor
         sd = d.sensordata
         return Measurement(
@@ -311,6 +321,7 @@ class Plant:
             roll=math.atan2(R21, R22), pitch=math.asin(max(-1.0, min(1.0, R20))),
             psi=math.atan2(-R10, R00), psi_unwrapped=self._psi_unwrapped,
             u=ur, v=-vr, w=-wr, p=p, q=-q, r=-r, u_abs=ua, v_abs=-va, w_abs=-wa,
+            v_dot=-vdot_flu, r_dot=-rdot_flu,
             rudder=float(d.qpos[self._rudder_qpos]), rudder_cmd=self._cmd,
             rudder_setpoint=float(d.act[self._act]), wave_d=hy.d, current_n=cn, current_e=ce,
             gyro=_ro(sd[s["gyro"]]), accel=_ro(sd[s["accel"]]), mag=_ro(sd[s["mag"]]),

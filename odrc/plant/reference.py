@@ -46,22 +46,41 @@ class ReferenceResult:
     d: np.ndarray
 
 
-def sampled_current(config: PlantConfig, t_end: float) -> Callable[[float], tuple[float, float]]:
-    """(c_n, c_e)(t) as the plant sees it: the Current stepped at physics_dt_s, linear in between."""
-    cur = Current(config.current)
-    if not config.current.varying:
-        c = cur.velocity()
-        return lambda t: c
-    h = config.physics_dt_s
-    n = int(np.ceil(t_end / h)) + 2
-    samples = np.array([cur.velocity()] + [cur.step(h) for _ in range(n)])
-    tt = h * np.arange(n + 1)
-    return lambda t: (float(np.interp(t, tt, samples[:, 0])), float(np.interp(t, tt, samples[:, 1])))
+class SampledCurrent:
+    """(c_n, c_e)(t) as the plant sees it: the Current stepped at physics_dt_s, linear in between.
+
+    ``integral(t)`` is the exact integral of that piecewise-linear current from 0 (m).
+    """
+
+    def __init__(self, config: PlantConfig, t_end: float) -> None:
+        cur = Current(config.current)
+        h = config.physics_dt_s
+        n = int(np.ceil(t_end / h)) + 2 if config.current.varying else 1
+        self.h = h
+        self.c = np.array([cur.velocity()] + [cur.step(h) for _ in range(n)])  # (n + 1, 2)
+        self.slope = np.diff(self.c, axis=0) / h
+        seg = h * 0.5 * (self.c[1:] + self.c[:-1])
+        self.cum = np.vstack([np.zeros((1, 2)), np.cumsum(seg, axis=0)])
+
+    def _index(self, t):
+        return np.clip(np.floor(np.asarray(t) / self.h).astype(int), 0, len(self.slope) - 1)
+
+    def __call__(self, t: float) -> tuple[float, float]:
+        k = int(self._index(t))
+        c = self.c[k] + self.slope[k] * (t - k * self.h)
+        return float(c[0]), float(c[1])
+
+    def integral(self, t: np.ndarray) -> np.ndarray:
+        """(T, 2) integral of (c_n, c_e) from 0 to each t (m)."""
+        t = np.asarray(t, dtype=float)
+        k = self._index(t)
+        s = (t - k * self.h)[:, None]
+        return self.cum[k] + self.c[k] * s + 0.5 * self.slope[k] * s * s
 
 
 def reference_trajectory(config: PlantConfig, t_grid: np.ndarray, rudder_of_t: Callable[[float], float], *,
                          current_of_t: Callable[[float], tuple[float, float]] | None = None,
-                         rtol: float = 1e-10, atol: float = 1e-12, max_step: float = 0.05) -> ReferenceResult:
+                         rtol: float = 1e-10, atol: float = 1e-12, max_step: float = 0.5) -> ReferenceResult:
     """Integrate the plant's planar equations with ``solve_ivp`` (DOP853) on ``t_grid``.
 
     Parameters
@@ -73,7 +92,9 @@ def reference_trajectory(config: PlantConfig, t_grid: np.ndarray, rudder_of_t: C
     rudder_of_t : callable t -> rad
         Actual rudder angle, e.g. ``lambda t: np.interp(t, t_log, rudder_log)``.
     current_of_t : callable t -> (c_n, c_e), optional
-        Default :func:`sampled_current` of the config (same seed, same stepping as the plant).
+        Default: :class:`SampledCurrent` of the config (same seed, same stepping as the
+        plant), whose exact integral is added to the position after the integration (the
+        current does not feed back into the relative-velocity equations).
     """
     t_grid = np.asarray(t_grid, dtype=float)
     if t_grid.ndim != 1 or t_grid.size < 2 or np.any(np.diff(t_grid) <= 0):
@@ -88,7 +109,8 @@ def reference_trajectory(config: PlantConfig, t_grid: np.ndarray, rudder_of_t: C
     kappa = omega**2 / GRAVITY_M_S2
     ex, ey = np.cos(wv.direction_rad), np.sin(wv.direction_rad)
     u0, ku = config.speed_m_s, 1.0 / config.speed_time_constant_s
-    cur = sampled_current(config, float(t_grid[-1])) if current_of_t is None else current_of_t
+    sampled = SampledCurrent(config, float(t_grid[-1])) if current_of_t is None else None
+    cur = (lambda t: (0.0, 0.0)) if sampled is not None else current_of_t
 
     def rhs(t: float, s: np.ndarray) -> np.ndarray:
         u, v, r, psi = s[0], s[1], s[2], s[3]
@@ -112,6 +134,8 @@ def reference_trajectory(config: PlantConfig, t_grid: np.ndarray, rudder_of_t: C
     if not sol.success:
         raise SimulationError(f"reference_trajectory: solve_ivp failed ({sol.message})")
     y = sol.y
+    if sampled is not None:
+        y[4:6] += (sampled.integral(t_grid) - sampled.integral(t_grid[:1])).T
     theta = y[6:]
     d = gains @ np.cos(theta) if n else np.zeros(t_grid.size)
     return ReferenceResult(t_grid, y[0], y[1], y[2], y[3], y[4], y[5], theta, d)

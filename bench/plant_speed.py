@@ -1,0 +1,106 @@
+"""Real-time factor of the full plant against the same MJCF without the hydrodynamics callback.
+
+Run: ``python bench/plant_speed.py [--seconds 60] [--integrator rk4|euler] [--components 10]``
+
+Full plant: coefficient model (signed), 10 wave components with encounter "follow", current
+with Gauss-Markov speed and direction, a rudder command changed every 10 steps (25 Hz
+control), measurement every control step.  Baseline: the same configured MjModel stepped in
+a plain Python loop with the same rudder commands and no callback; gravity is switched off
+there so the uncontrolled hull coasts instead of landing on the seabed (contact would slow the
+baseline and flatter the ratio).  Both in one process, one after the other.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+import mujoco
+import numpy as np
+
+from odrc.current import CurrentConfig
+from odrc.model import coefficient_model
+from odrc.plant import Plant, PlantConfig, WaveConfig, load_model
+from odrc.waves import discretise_spectrum, froude_krylov_gains
+
+
+def make_config(integrator: str, n_components: int) -> PlantConfig:
+    comps = discretise_spectrum(None, 0.3, 2.0, n_components, seed=1, significant_height_m=2.0)
+    gains = froude_krylov_gains(comps.omega, comps.amplitude_m, 5.0, 6.62)
+    wave = WaveConfig(comps.omega, gains, comps.phase_rad, direction_rad=math.radians(30), encounter="follow")
+    current = CurrentConfig(0.3, math.radians(90), speed_std_m_s=0.05, direction_std_rad=0.1, time_constant_s=60.0, seed=3)
+    return PlantConfig(coefficient_model(reading="signed"), integrator=integrator, wave=wave, current=current)
+
+
+def rudder_schedule(n_control: int) -> np.ndarray:
+    return math.radians(20.0) * np.sin(0.05 * np.arange(n_control))
+
+
+def run_plant(config: PlantConfig, seconds: float, per_control: int) -> tuple[float, float]:
+    with Plant(config) as plant:
+        n_control = int(round(seconds / (plant.dt * per_control)))
+        cmds = rudder_schedule(n_control).tolist()
+        t0 = time.monotonic()
+        for c in cmds:
+            plant.step(c, per_control)
+            plant.measurement()
+        wall = time.monotonic() - t0
+        return plant.time, wall
+
+
+def run_plant_no_measure(config: PlantConfig, seconds: float, per_control: int) -> tuple[float, float]:
+    with Plant(config) as plant:
+        n_control = int(round(seconds / (plant.dt * per_control)))
+        cmds = rudder_schedule(n_control).tolist()
+        t0 = time.monotonic()
+        for c in cmds:
+            plant.step(c, per_control)
+        wall = time.monotonic() - t0
+        return plant.time, wall
+
+
+def run_bare(config: PlantConfig, seconds: float, per_control: int) -> tuple[float, float]:
+    m = load_model(config)
+    m.opt.gravity[:] = 0.0
+    d = mujoco.MjData(m)
+    d.qpos[2] = -config.start_depth_m
+    d.qvel[0] = config.speed_m_s
+    h = m.opt.timestep
+    n_control = int(round(seconds / (h * per_control)))
+    cmds = rudder_schedule(n_control).tolist()
+    rate = config.rudder_rate_rad_s
+    assert mujoco.get_mjcb_control() is None
+    t0 = time.monotonic()
+    for c in cmds:
+        for _ in range(per_control):
+            u = (c - d.act[0]) / h
+            d.ctrl[0] = max(-rate, min(rate, u))
+            mujoco.mj_step(m, d)
+    wall = time.monotonic() - t0
+    return d.time, wall
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=60.0, help="simulated seconds per run")
+    ap.add_argument("--integrator", choices=("rk4", "euler"), default="rk4")
+    ap.add_argument("--components", type=int, default=10)
+    ap.add_argument("--per-control", type=int, default=10, help="physics steps per control step")
+    a = ap.parse_args()
+    cfg = make_config(a.integrator, a.components)
+    steps = int(round(a.seconds / cfg.physics_dt_s))
+    print(f"mujoco {mujoco.__version__}, integrator {a.integrator}, dt {cfg.physics_dt_s} s, "
+          f"{a.components} wave components (follow), Gauss-Markov current, {steps} steps")
+    sim_b, wall_b = run_bare(cfg, a.seconds, a.per_control)
+    sim_p, wall_p = run_plant(cfg, a.seconds, a.per_control)
+    sim_n, wall_n = run_plant_no_measure(cfg, a.seconds, a.per_control)
+    rtf_b, rtf_p, rtf_n = sim_b / wall_b, sim_p / wall_p, sim_n / wall_n
+    us = lambda wall: 1e6 * wall / steps  # noqa: E731
+    print(f"bare MJCF, no callback  : RTF {rtf_b:8.1f}  ({us(wall_b):6.1f} us/step)")
+    print(f"full plant + measurement: RTF {rtf_p:8.1f}  ({us(wall_p):6.1f} us/step)  ratio {rtf_p / rtf_b:.3f}")
+    print(f"full plant, step only   : RTF {rtf_n:8.1f}  ({us(wall_n):6.1f} us/step)  ratio {rtf_n / rtf_b:.3f}")
+
+
+if __name__ == "__main__":
+    main()

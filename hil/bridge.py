@@ -1,0 +1,613 @@
+"""The HIL bridge: the MuJoCo plant served to PX4 (or our autopilot) over PX4's simulator protocol.
+
+The bridge is the TCP *server* (PX4's ``simulator_mavlink`` is the client and retries its
+connect every 500 us).  One physics step k (t = k dt):
+
+1. accept a new client if one is waiting (the newest client replaces the old one: PX4
+   never reconnects, so a new connection is a restarted PX4);
+2. synthesise the sensors (:mod:`hil.sensors`) and send, in one ``sendall``: the
+   ground-truth streams (HIL_STATE_QUATERNION every step by default; DEBUG_FLOAT_ARRAY
+   "odrc_truth" when asked for with SET_MESSAGE_INTERVAL), HIL_GPS on GPS steps,
+   and HIL_SENSOR last, stamped ``time_usec = TIME_OFFSET_US + k dt_us``;
+3. wait for the answer, according to the lockstep mode (below), handling every message
+   that arrives;
+4. choose the rudder: ``steering_sign * steering * rudder_limit`` from the last valid
+   command; neutral while disarmed or before any command; the failsafe once no valid
+   command has arrived for ``failsafe_timeout_s`` of simulated time;
+5. log the row (RunRecorder) and step the plant.
+
+Lockstep modes (an *answer* to step k is a valid HIL_ACTUATOR_CONTROLS whose
+``time_usec >= time_usec(k)``, or any new one from a peer without the lockstep flag):
+
+* ``strict``: wait for the answer, at most ``strict_timeout_s`` (wall) per step; on timeout
+  hold the last command and count ``lockstep_timeouts``.  For peers that answer every
+  HIL_SENSOR (our autopilot; PX4 multicopter/UUV allocation runs at the gyro rate).
+* ``bounded``: wait at most ``min(bounded_wait_s, max(1 ms, 5 x the mean answer latency))``,
+  then hold the last command.  For PX4's Rover-Ackermann, whose controller runs at 100 Hz and
+  so answers only about every 2.5th 250 Hz step (``bounded_misses`` counts the steps without
+  an answer; they are normal there).
+* ``off``: never wait; the simulation runs at ``speed_factor`` x real time and uses whatever
+  command has arrived.
+
+Before a client's first actuator message (PX4 sends none until its outputs are up, early in
+boot) the bridge free-wheels: it waits at most ``first_actuator_wait_s`` for it and
+otherwise runs at ``speed_factor`` x real time, like Gazebo, so a booting PX4 is not flooded.
+With no client at all it runs at the same pace (after the first client, unless
+``wait_for_peer`` is off) until one connects.
+
+Faults (random bytes, bad CRCs, truncated frames, bad signatures, NaN/inf or out-of-range
+actuators, unknown or unexpected messages, a silent client, a disconnect, a replaced client,
+lockstep timeouts) never stop the bridge and never reach the plant; each kind is counted in
+``metrics.json`` (``faults``) and printed at exit.
+"""
+
+from __future__ import annotations
+
+import math
+import select
+import socket
+import sys
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Callable, TextIO
+
+from odrc.errors import ConfigError, SimulationError, check_range
+
+from . import protocol as P
+from .frames import GeoOrigin
+from .link import (LINK_ID_BRIDGE, LinkClosed, LinkStats, MavlinkLink, TlogWriter, is_loopback, new_mavlink,
+                   tcp_listen)
+from .sensors import EARTH_FIELD, MagneticField, SensorNoise, SensorRates, SensorSuite
+
+LOCKSTEP_MODES = ("strict", "bounded", "off")
+FAILSAFES = ("neutral", "hold")
+#: Extra log columns of a bridged run (after odrc.recorder.LOG_COLUMNS).
+EXTRA_COLUMNS = ("steering", "throttle", "armed", "failsafe", "peer_connected", "time_usec", "act_time_usec")
+
+
+@dataclass(frozen=True)
+class BridgeConfig:
+    """Options of :class:`HilBridge` (all times in s; ``*_wait_s``/``*_timeout_s`` are wall time
+    except ``failsafe_timeout_s``, which is simulated time).
+
+    Attributes
+    ----------
+    host, port : where to listen; port 0 picks a free one (see ``HilBridge.port``).
+    allow_remote : listening on a non-loopback address needs this (and prints a warning).
+    lockstep : "strict" | "bounded" | "off" (module docstring).
+    strict_timeout_s : bound of one strict wait.
+    bounded_wait_s : upper bound of one bounded wait (10 ms, Gazebo-classic HEAD's value).
+    first_actuator_wait_s : bound of the wait for a client's first actuator message per step.
+    failsafe_timeout_s : simulated time without a valid command before the failsafe.
+    failsafe : "neutral" (rudder 0) or "hold" (keep the last valid rudder).
+    speed_factor : pace of the free-running phases, x real time; inf = as fast as possible.
+    wait_for_peer : start the physics only when the first client connects.
+    connect_timeout_s : give up waiting for the first client after this long (None: never).
+    handshake_wait_s : after the first client connects, wait this long at most for its HEARTBEAT
+        (and handle the SET_MESSAGE_INTERVAL requests sent with it) before step 0.
+    channels : steering / throttle channel mapping.
+    log_period_s : a log row every this much simulated time (None: the scenario's control period).
+    noise, rates, mag_field, origin : sensor synthesis (:mod:`hil.sensors`).
+    signing_key : 32-byte MAVLink 2 key; then everything sent is signed and unsigned input refused.
+    tlog : write ``link.tlog`` in the output folder.
+    system_id, component_id : our MAVLink address (Gazebo-classic uses 1/200).
+    """
+
+    host: str = "127.0.0.1"
+    port: int = 4560
+    allow_remote: bool = False
+    lockstep: str = "bounded"
+    strict_timeout_s: float = 1.0
+    bounded_wait_s: float = 0.010
+    first_actuator_wait_s: float = 0.0
+    failsafe_timeout_s: float = 0.2
+    failsafe: str = "neutral"
+    speed_factor: float = 1.0
+    wait_for_peer: bool = True
+    connect_timeout_s: float | None = None
+    handshake_wait_s: float = 1.0
+    channels: P.ChannelMap = field(default_factory=P.ChannelMap)
+    log_period_s: float | None = None
+    noise: SensorNoise = field(default_factory=SensorNoise)
+    rates: SensorRates = field(default_factory=SensorRates)
+    mag_field: MagneticField = EARTH_FIELD
+    origin: GeoOrigin = field(default_factory=GeoOrigin)
+    signing_key: bytes | None = None
+    tlog: bool = True
+    system_id: int = 1
+    component_id: int = 200
+
+    def __post_init__(self) -> None:
+        if self.lockstep not in LOCKSTEP_MODES:
+            raise ConfigError(f"lockstep = {self.lockstep!r}: expected one of {', '.join(LOCKSTEP_MODES)}")
+        if self.failsafe not in FAILSAFES:
+            raise ConfigError(f"failsafe = {self.failsafe!r}: expected one of {', '.join(FAILSAFES)}")
+        if not is_loopback(self.host) and not self.allow_remote:
+            raise ConfigError(f"listen address {self.host!r} is not a loopback address; pass --allow-remote "
+                              "to accept simulator clients from other machines")
+        if not (isinstance(self.port, int) and 0 <= self.port <= 65535):
+            raise ConfigError(f"port = {self.port!r}: expected 0..65535")
+        for k in ("strict_timeout_s", "bounded_wait_s", "failsafe_timeout_s"):
+            check_range(k, getattr(self, k), 0.0, 3600.0, low_open=True)
+        check_range("first_actuator_wait_s", self.first_actuator_wait_s, 0.0, 3600.0)
+        if not (self.speed_factor > 0):
+            raise ConfigError(f"speed_factor = {self.speed_factor!r}: expected a number > 0 (inf = unpaced)")
+        if self.log_period_s is not None:
+            check_range("log_period_s", self.log_period_s, 0.0, 3600.0, low_open=True)
+
+
+@dataclass
+class FaultCounters:
+    """What went wrong on the link, by kind (see ``hil/README.md``)."""
+
+    nonfinite_actuator: int = 0
+    out_of_range_actuator: int = 0
+    unexpected_messages: int = 0
+    unsupported_commands: int = 0
+    stale_actuators: int = 0
+    lockstep_timeouts: int = 0
+    bounded_misses: int = 0
+    connections: int = 0
+    disconnects: int = 0
+    peers_replaced: int = 0
+    silent_peers: int = 0
+    failsafe_entries: int = 0
+    failsafe_steps: int = 0
+    unexpected_types: dict = field(default_factory=dict)
+
+
+class Pacer:
+    """Keeps simulated time at ``speed`` x wall time while active; re-anchors when resumed."""
+
+    def __init__(self, speed: float) -> None:
+        self.speed = float(speed)
+        self._anchor: tuple[float, float] | None = None
+
+    def reset(self) -> None:
+        self._anchor = None
+
+    def delay(self, sim_t: float) -> float:
+        """Seconds to wait now so that ``sim_t`` is not ahead of the pace."""
+        if not math.isfinite(self.speed):
+            return 0.0
+        now = time.monotonic()
+        if self._anchor is None:
+            self._anchor = (now, sim_t)
+            return 0.0
+        w0, s0 = self._anchor
+        return max(0.0, w0 + (sim_t - s0) / self.speed - now)
+
+
+class HilBridge:
+    """Serves a plant over PX4's simulator protocol; see the module docstring.
+
+    Use :meth:`open` (binds the port), then :meth:`run`, then :meth:`close`; or
+    :func:`run_bridge`, which does all of it for a scenario.
+    """
+
+    def __init__(self, config: BridgeConfig, *, stream: TextIO | None = None) -> None:
+        self.cfg = config
+        self.stream = stream if stream is not None else sys.stderr
+        self.stats = LinkStats()
+        self.faults = FaultCounters()
+        self.listener: socket.socket | None = None
+        self.link: MavlinkLink | None = None
+        self.tlog: TlogWriter | None = None
+        self.port = config.port
+        # per-peer state
+        self._first_actuator = False
+        self._streams: dict[int, int] = dict(P.STREAM_DEFAULTS)
+        self._latency = 0.0
+        self._named: dict[str, float] = {}
+        self.peer_heartbeat: dict[str, int] | None = None
+        self.peer_lockstep_flag: bool | None = None
+        # command state
+        self.cmd: P.ActuatorCommand | None = None
+        self._cmd_t: float = -math.inf
+        self._last_rudder = 0.0
+        self.in_failsafe = False
+        self.round_trips = 0
+        self.lockstep_wall_s = 0.0
+
+    # -- sockets ---------------------------------------------------------------------------
+    def open(self, out_dir: str | Path | None = None) -> int:
+        """Bind the listening socket (and open the tlog); returns the port."""
+        if self.cfg.allow_remote and not is_loopback(self.cfg.host):
+            self._say(f"WARNING: listening on {self.cfg.host}:{self.cfg.port}, reachable from other machines; "
+                      "anyone who can connect can steer the simulated vehicle"
+                      + ("" if self.cfg.signing_key else " (no --signing-key)"))
+        self.listener = tcp_listen(self.cfg.host, self.cfg.port)
+        self.port = int(self.listener.getsockname()[1])
+        if self.cfg.tlog and out_dir is not None:
+            self.tlog = TlogWriter(Path(out_dir) / "link.tlog")
+        return self.port
+
+    def close(self) -> None:
+        self._drop_peer(reason=None)
+        if self.listener is not None:
+            self.listener.close()
+            self.listener = None
+        if self.tlog is not None:
+            self.tlog.close()
+
+    def _say(self, text: str) -> None:
+        print(f"odrc hil: {text}", file=self.stream, flush=True)
+
+    def _accept_pending(self, timeout_s: float = 0.0) -> bool:
+        """Accept a waiting client (within ``timeout_s``); returns whether one was accepted."""
+        if self.listener is None:
+            return False
+        r, _, _ = select.select([self.listener], [], [], max(0.0, timeout_s))
+        if not r:
+            return False
+        try:
+            sock, addr = self.listener.accept()
+        except (BlockingIOError, InterruptedError):
+            return False
+        if self.link is not None:
+            self.faults.peers_replaced += 1
+            self._drop_peer(reason="replaced by a new connection")
+        mav = new_mavlink(self.cfg.system_id, self.cfg.component_id, signing_key=self.cfg.signing_key,
+                          link_id=LINK_ID_BRIDGE)
+        self.link = MavlinkLink(sock, mav, self.stats, self.tlog)
+        self.faults.connections += 1
+        self._first_actuator = False
+        self._streams = dict(P.STREAM_DEFAULTS)
+        self._named = {}
+        self._latency = 0.0
+        self._say(f"simulator client connected from {addr[0]}:{addr[1]}")
+        return True
+
+    def _drop_peer(self, reason: str | None) -> None:
+        link, self.link = self.link, None
+        if link is None:
+            return
+        if not link.received_any:
+            self.faults.silent_peers += 1
+        link.close()
+        if reason is not None:
+            self._say(f"simulator client {link.peer} gone: {reason}")
+
+    def wait_for_client(self) -> bool:
+        """Block until the first client connects (``connect_timeout_s``); False on timeout."""
+        self._say(f"waiting for a simulator client on tcp:{self.cfg.host}:{self.port}")
+        deadline = None if self.cfg.connect_timeout_s is None else time.monotonic() + self.cfg.connect_timeout_s
+        while True:
+            wait = 0.2 if deadline is None else min(0.2, deadline - time.monotonic())
+            if wait <= 0:
+                return False
+            if self._accept_pending(wait):
+                end = time.monotonic() + self.cfg.handshake_wait_s
+                while self.link is not None and self.peer_heartbeat is None and time.monotonic() < end:
+                    self._receive(end - time.monotonic(), 0.0, 0)
+                return True
+
+    # -- messages --------------------------------------------------------------------------
+    def _handle(self, msg, t_sim: float, t_usec: int) -> bool:
+        """Handle one message; True if it is the answer to the sensor sent at ``t_usec``."""
+        mid = msg.get_msgId()
+        if mid == P.MSG_HIL_ACTUATOR_CONTROLS:
+            cmd, fault = P.validate_actuators(msg, self.cfg.channels)
+            if fault is not None:
+                setattr(self.faults, fault, getattr(self.faults, fault) + 1)
+                return False
+            self._first_actuator = True
+            self.peer_lockstep_flag = cmd.lockstep
+            self.cmd, self._cmd_t = cmd, t_sim
+            if not cmd.lockstep or cmd.time_usec >= t_usec:
+                return True
+            self.faults.stale_actuators += 1
+            return False
+        if mid == P.MSG_HEARTBEAT:
+            self.peer_heartbeat = {"type": int(msg.type), "autopilot": int(msg.autopilot),
+                                   "base_mode": int(msg.base_mode)}
+            return False
+        if mid == P.mavlink2.MAVLINK_MSG_ID_COMMAND_LONG:
+            self._command(msg)
+            return False
+        if mid == P.mavlink2.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT:
+            name = msg.name.decode("ascii", "replace") if isinstance(msg.name, bytes) else str(msg.name)
+            name = name.rstrip("\x00")
+            if name in ("psi_ref", "psi_i") and math.isfinite(msg.value):
+                self._named[name] = float(msg.value)
+            return False
+        if msg.get_type().startswith("UNKNOWN_"):
+            return False                               # counted by the link
+        self.faults.unexpected_messages += 1
+        t = msg.get_type()
+        self.faults.unexpected_types[t] = self.faults.unexpected_types.get(t, 0) + 1
+        return False
+
+    def _command(self, msg) -> None:
+        m2 = P.mavlink2
+        result = m2.MAV_RESULT_UNSUPPORTED
+        if msg.command == m2.MAV_CMD_SET_MESSAGE_INTERVAL:
+            mid, interval = int(msg.param1), float(msg.param2)
+            if mid in self._streams and math.isfinite(interval):
+                if interval < 0:
+                    self._streams[mid] = 0
+                elif interval == 0:
+                    self._streams[mid] = 1
+                else:
+                    self._streams[mid] = max(1, int(round(interval / self._dt_us)))
+                result = m2.MAV_RESULT_ACCEPTED
+            else:
+                result = m2.MAV_RESULT_DENIED
+        else:
+            self.faults.unsupported_commands += 1
+        if self.link is not None:
+            try:
+                self.link.send([self.link.mav.command_ack_encode(msg.command, result)])
+            except LinkClosed as exc:
+                self._drop_peer(str(exc))
+
+    def _receive(self, timeout_s: float, t_sim: float, t_usec: int) -> bool:
+        """One receive; True if the answer to ``t_usec`` came."""
+        link = self.link
+        if link is None:
+            return False
+        try:
+            msgs = link.receive(timeout_s)
+        except LinkClosed as exc:
+            self.faults.disconnects += 1
+            self._drop_peer(str(exc))
+            return False
+        answered = False
+        for m in msgs:
+            answered |= self._handle(m, t_sim, t_usec)
+        return answered
+
+    def _await_answer(self, t_sim: float, t_usec: int, pacer: Pacer) -> None:
+        cfg = self.cfg
+        if self.link is not None and self._first_actuator and cfg.lockstep != "off":
+            pacer.reset()
+            start = time.monotonic()
+            if cfg.lockstep == "strict":
+                bound = cfg.strict_timeout_s
+            else:
+                bound = min(cfg.bounded_wait_s, max(1e-3, 5.0 * self._latency)) if self._latency else cfg.bounded_wait_s
+            deadline = start + bound
+            while self.link is not None:
+                if self._receive(max(0.0, deadline - time.monotonic()), t_sim, t_usec):
+                    lat = time.monotonic() - start
+                    self._latency = lat if not self._latency else 0.9 * self._latency + 0.1 * lat
+                    self.round_trips += 1
+                    break
+                if time.monotonic() >= deadline:
+                    if cfg.lockstep == "strict":
+                        self.faults.lockstep_timeouts += 1
+                    else:
+                        self.faults.bounded_misses += 1
+                    break
+            self.lockstep_wall_s += time.monotonic() - start
+            return
+        # free-running: no client, a client without actuators yet, or lockstep off
+        if self.link is not None and not self._first_actuator and cfg.first_actuator_wait_s > 0:
+            deadline = time.monotonic() + cfg.first_actuator_wait_s
+            while self.link is not None and not self._first_actuator:
+                if self._receive(max(0.0, deadline - time.monotonic()), t_sim, t_usec):
+                    return
+                if time.monotonic() >= deadline:
+                    break
+            if self._first_actuator:
+                return
+        if self.link is not None:
+            self._receive(0.0, t_sim, t_usec)
+        delay = pacer.delay(t_sim)
+        while delay > 0:
+            if self.link is not None:
+                self._receive(min(delay, 0.05), t_sim, t_usec)
+            elif self._accept_pending(min(delay, 0.05)):
+                pass
+            delay = pacer.delay(t_sim)
+
+    # -- the step --------------------------------------------------------------------------
+    def rudder(self, t_sim: float, limit_rad: float, sign: int) -> float:
+        """The rudder (rad) to apply now (step 4 of the module docstring)."""
+        cmd = self.cmd
+        if cmd is None:
+            return 0.0
+        if t_sim - self._cmd_t > self.cfg.failsafe_timeout_s + 1e-9:
+            if not self.in_failsafe:
+                self.in_failsafe = True
+                self.faults.failsafe_entries += 1
+                self._say(f"failsafe ({self.cfg.failsafe}) at t = {t_sim:.3f} s: no valid actuator command "
+                          f"for {t_sim - self._cmd_t:.3f} s")
+            self.faults.failsafe_steps += 1
+            return 0.0 if self.cfg.failsafe == "neutral" else self._last_rudder
+        if self.in_failsafe:
+            self.in_failsafe = False
+            self._say(f"valid commands again at t = {t_sim:.3f} s; failsafe cleared")
+        self._last_rudder = sign * cmd.steering * limit_rad
+        return self._last_rudder
+
+    def step_messages(self, sample, t_usec: int, k: int, meas) -> list:
+        """The messages of step ``k`` (step 2 of the module docstring)."""
+        mav = self.link.mav
+        out = []
+        for mid, every in self._streams.items():
+            if every and k % every == 0:
+                if mid == P.MSG_HIL_STATE_QUATERNION:
+                    out.append(P.hil_state_quaternion(mav, t_usec, sample))
+                elif mid == P.MSG_DEBUG_FLOAT_ARRAY:
+                    out.append(P.odrc_truth(mav, t_usec, meas))
+        if sample.gps is not None:
+            out.append(P.hil_gps(mav, t_usec, sample))
+        out.append(P.hil_sensor(mav, t_usec, sample))
+        return out
+
+    @property
+    def _dt_us(self) -> int:
+        return getattr(self, "_dt_us_value", 4000)
+
+    def run(self, plant, recorder, *, duration_s: float, reference: Callable[[float], float], sign: int,
+            log_every: int, sensors: SensorSuite, progress: Callable[[float], None] | None = None) -> dict:
+        """Run the plant for ``duration_s`` under the protocol; returns the run statistics.
+
+        Exceptions (KeyboardInterrupt, SimulationError, ...) propagate after the current row
+        is logged; the caller closes the recorder.
+        """
+        from odrc.runner import check_state
+
+        dt = plant.dt
+        dt_us = P.physics_dt_us(dt)
+        self._dt_us_value = dt_us
+        n_steps = int(round(duration_s / dt))
+        limit = plant.config.rudder_limit_rad
+        pacer = Pacer(self.cfg.speed_factor)
+        psi_i_own, prev = 0.0, None
+        self.wall_start = time.monotonic()
+        for k in range(n_steps + 1):
+            self._accept_pending(0.0)
+            t_usec = P.TIME_OFFSET_US + k * dt_us
+            meas = plant.measurement()
+            check_state(meas)
+            sample = sensors.sample(meas, k)
+            if self.link is not None:
+                try:
+                    self.link.send(self.step_messages(sample, t_usec, k, meas))
+                except LinkClosed as exc:
+                    self.faults.disconnects += 1
+                    self._drop_peer(str(exc))
+            if k < n_steps:
+                self._await_answer(meas.t, t_usec, pacer)
+            rudder = self.rudder(meas.t, limit, sign)
+            if k % log_every == 0 or k == n_steps:
+                psi_ref = self._named.get("psi_ref", reference(meas.t))
+                e = math.remainder(psi_ref - meas.psi, 2 * math.pi)
+                if prev is not None:
+                    psi_i_own += 0.5 * (e + prev[0]) * (meas.t - prev[1])
+                prev = (e, meas.t)
+                cmd = self.cmd
+                recorder.record(meas, psi_ref=psi_ref, psi_i=self._named.get("psi_i", psi_i_own),
+                                rudder_cmd=rudder,
+                                extra={"steering": cmd.steering if cmd else 0.0,
+                                       "throttle": cmd.throttle if cmd else 0.0,
+                                       "armed": float(bool(cmd and cmd.armed)),
+                                       "failsafe": float(self.in_failsafe),
+                                       "peer_connected": float(self.link is not None),
+                                       "time_usec": float(t_usec),
+                                       "act_time_usec": float(cmd.time_usec) if cmd else float("nan")})
+            if k == n_steps:
+                break
+            plant.step(rudder)
+            if progress is not None:
+                progress(plant.time)
+        return self.summary()
+
+    def summary(self) -> dict:
+        f = self.faults
+        faults = {k: v for k, v in vars(f).items() if k != "unexpected_types"}
+        faults.update({k: v for k, v in self.stats.as_dict().items()
+                       if k in ("bad_crc", "bad_bytes", "bad_bytes_total", "bad_signature", "unsigned_rejected",
+                                "bad_data_other", "unknown_messages")})
+        faults["unexpected_types"] = dict(f.unexpected_types)
+        wall = self.lockstep_wall_s
+        return {"faults": faults, "link": self.stats.as_dict(), "round_trips": self.round_trips,
+                "round_trips_per_s_waiting": self.round_trips / wall if wall > 0 else None,
+                "peer_heartbeat": self.peer_heartbeat, "peer_lockstep_flag": self.peer_lockstep_flag,
+                "tlog_packets": self.tlog.packets if self.tlog else 0}
+
+    def fault_report(self) -> str:
+        """One line per fault kind that happened (for the exit message)."""
+        s = self.summary()["faults"]
+        lines = []
+        for k, v in s.items():
+            if k in ("connections", "unexpected_types") or not v:
+                continue
+            lines.append(f"  {k:<24} {v}")
+        if s["unexpected_types"]:
+            lines.append("  unexpected message types: " + ", ".join(f"{k} x{v}" for k, v in s["unexpected_types"].items()))
+        return "\n".join(lines) if lines else "  none"
+
+
+def run_bridge(sc, config: BridgeConfig, *, duration_s: float | None = None, out_dir: str | Path | None = None,
+               seed: int | None = None, plots: bool = True, progress: bool | None = None,
+               controller_label: str = "hil", on_open: Callable[[int], None] | None = None,
+               stream: TextIO | None = None):
+    """Run scenario ``sc`` behind the bridge; returns an :class:`odrc.runner.RunResult`.
+
+    Writes ``log.csv``, ``metrics.json`` and figures like ``odrc run`` (via
+    :class:`odrc.recorder.RunRecorder`) plus ``link.tlog``.  Ctrl-C and SIGTERM end the run
+    with status ``interrupted``, keeping everything logged so far.
+
+    ``on_open(port)`` is called once the port is bound, before waiting for a client (so a
+    caller can start the client process).
+    """
+    from odrc.build import build_design, build_plant_config, build_sea, run_seeds
+    from odrc.controllers.reference import HeadingReference
+    from odrc.plant import Plant
+    from odrc.recorder import RunRecorder
+    from odrc.runner import (Progress, RunResult, Terminated, default_out_dir, heading_reference,
+                             sigterm_as_exception)
+
+    stream = stream if stream is not None else sys.stderr
+    duration = sc.sections["run"]["duration_s"] if duration_s is None else float(duration_s)
+    if not (math.isfinite(duration) and duration > 0):
+        raise ConfigError(f"duration = {duration_s!r}: expected a number of seconds > 0")
+    seeds = run_seeds(seed)
+    sea = build_sea(sc, seeds["wave"])
+    design = build_design(sc, sea=sea)
+    pcfg = build_plant_config(sc, seed, sea=sea)
+    P.physics_dt_us(pcfg.physics_dt_s)
+    control_dt = sc.sections["plant"]["control_dt_s"]
+    log_period = config.log_period_s or control_dt
+    log_every = max(1, int(round(log_period / pcfg.physics_dt_s)))
+    reference = HeadingReference(heading_reference(sc))
+    sign = P.steering_sign(design.model)
+    out = Path(out_dir) if out_dir is not None else default_out_dir(sc, controller_label)
+    sensors = SensorSuite(pcfg.physics_dt_s, noise=config.noise, rates=config.rates, mag_field=config.mag_field,
+                          origin=config.origin, seed=0 if seeds["sensors"] is None else seeds["sensors"])
+    bridge = HilBridge(config, stream=stream)
+    status, message = "completed", ""
+    summary: dict[str, Any] = {}
+    with Plant(pcfg) as plant:
+        rec = RunRecorder(out, Q=design.Q, R=float(design.R[0, 0]), rudder_limit_rad=pcfg.rudder_limit_rad,
+                          physics_dt_s=pcfg.physics_dt_s, extra_columns=EXTRA_COLUMNS,
+                          title=f"{sc.name} / {controller_label}")
+        meter = Progress(duration, stream, progress)
+        wall0 = time.monotonic()
+        try:
+            with sigterm_as_exception():
+                bridge.open(out)
+                if on_open is not None:
+                    on_open(bridge.port)
+                wall0 = time.monotonic()
+                if config.wait_for_peer and not bridge.wait_for_client():
+                    raise ConfigError(f"no simulator client connected to tcp:{config.host}:{bridge.port} within "
+                                      f"{config.connect_timeout_s:g} s")
+                wall0 = time.monotonic()
+                bridge.run(plant, rec, duration_s=duration, reference=reference, sign=sign, log_every=log_every,
+                           sensors=sensors, progress=meter.update)
+        except (KeyboardInterrupt, Terminated) as exc:
+            status, message = "interrupted", f"stopped by {'Ctrl-C' if isinstance(exc, KeyboardInterrupt) else exc}"
+        except SimulationError as exc:
+            status, message = "diverged", str(exc)
+        except ConfigError as exc:
+            status, message = "error", str(exc)
+        except Exception as exc:  # keep the log of a run that failed for any other reason
+            status, message = "error", f"{type(exc).__name__}: {exc}"
+            raise
+        finally:
+            meter.done()
+            wall = time.monotonic() - wall0
+            summary = bridge.summary()
+            bridge.close()
+            sim_t = plant.time
+            extra = {"sim_s": sim_t, "wall_s": wall, "steps": int(round(sim_t / pcfg.physics_dt_s)),
+                     "control_dt_s": control_dt, "rtf": sim_t / wall if wall > 0 else None,
+                     "scenario": sc.name, "controller": controller_label, "seed": seed, "message": message,
+                     "lockstep": config.lockstep, "steering_sign": sign,
+                     "round_trips_per_s": summary["round_trips"] / wall if wall > 0 else None,
+                     "mag_field_ned_gauss": list(config.mag_field.ned_gauss), "mag_field_source": config.mag_field.source,
+                     "origin": {"lat_deg": config.origin.lat_deg, "lon_deg": config.origin.lon_deg,
+                                "name": config.origin.name},
+                     "signing": config.signing_key is not None}
+            extra.update(summary)
+            metrics = rec.close(status=status, extra_metrics=extra, plots=plots)
+            print(f"odrc hil: {status}{(': ' + message) if message else ''}; faults:\n{bridge.fault_report()}",
+                  file=stream, flush=True)
+    if status == "error" and message.startswith("no simulator client"):
+        raise ConfigError(message)
+    return RunResult(out, metrics, status, message)

@@ -1,0 +1,389 @@
+"""Command line of the HIL bridge: ``odrc hil``, ``odrc autopilot``, and ``run_mavlink`` for
+``odrc run --controller mavlink``.
+
+Wiring (odrc/cli.py)::
+
+    from hil.cli import add_hil_commands      # registers 'hil' and 'autopilot' (handler= set)
+    add_hil_commands(sub)
+
+    from hil.cli import run_mavlink           # odrc run --controller mavlink
+    result = run_mavlink(sc, state="truth", duration_s=..., out_dir=..., seed=..., plots=..., progress=...)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any, Sequence, TextIO
+
+from odrc.errors import ConfigError
+
+DEFAULT_LISTEN = "tcp:127.0.0.1:4560"
+DEFAULT_GCS = "udp:127.0.0.1:14550"
+
+
+# -- scenario passing -------------------------------------------------------------------------
+def load_any_scenario(name_or_path: str):
+    """A shipped name, a TOML file, or a JSON dump written by :func:`write_scenario_json`."""
+    from odrc.scenario import load_scenario, scenario_from_dict
+
+    if str(name_or_path).endswith(".json"):
+        try:
+            raw = json.loads(Path(name_or_path).read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            raise ConfigError(f"--scenario = {name_or_path!r}: cannot read the JSON scenario ({exc})") from None
+        return scenario_from_dict(raw, source=str(name_or_path))
+    return load_scenario(name_or_path)
+
+
+def scenario_as_dict(sc) -> dict:
+    """The scenario's values (file units) as a dict :func:`odrc.scenario.scenario_from_dict` accepts."""
+    raw: dict[str, Any] = {}
+    for sec, vals in sc.sections.items():
+        clean = {k: (list(map(list, v)) if k == "steps" and v is not None else v)
+                 for k, v in vals.items() if v is not None}
+        if sec == "":
+            raw.update(clean)
+        else:
+            raw[sec] = clean
+    raw.setdefault("name", sc.name)
+    return raw
+
+
+def write_scenario_json(sc, path: str | Path) -> Path:
+    p = Path(path)
+    p.write_text(json.dumps(scenario_as_dict(sc), indent=1), encoding="utf-8")
+    return p
+
+
+# -- option parsing helpers -------------------------------------------------------------------
+def _triple(text: str, name: str) -> tuple[float, float, float]:
+    try:
+        vals = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        vals = ()
+    if len(vals) != 3 or not all(math.isfinite(v) for v in vals):
+        raise ConfigError(f"{name} = {text!r}: expected three numbers N,E,D")
+    return vals  # type: ignore[return-value]
+
+
+def _origin(text: str):
+    from .frames import GeoOrigin
+
+    try:
+        lat, lon = (float(x) for x in text.split(","))
+    except ValueError:
+        raise ConfigError(f"--origin = {text!r}: expected LAT,LON in degrees") from None
+    if not (-90 <= lat <= 90 and -180 <= lon <= 180):
+        raise ConfigError(f"--origin = {text!r}: expected latitude in [-90, 90] and longitude in [-180, 180]")
+    return GeoOrigin(lat, lon, 0.0, f"{lat:.4f}, {lon:.4f}")
+
+
+def _channels(args) -> Any:
+    from .protocol import ChannelMap
+
+    return ChannelMap(steering=args.steering_channel, throttle=getattr(args, "throttle_channel", 1),
+                      steering_reversed=args.steering_reversed)
+
+
+def _signing(args) -> bytes | None:
+    from .link import load_signing_key
+
+    return load_signing_key(args.signing_key) if args.signing_key else None
+
+
+def _mag(args):
+    from .sensors import EARTH_FIELD, MagneticField
+
+    if not args.mag_field:
+        return EARTH_FIELD
+    return MagneticField(_triple(args.mag_field, "--mag-field"), "given with --mag-field")
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    from odrc.cli import _add_scenario
+
+    _add_scenario(p)
+    p.add_argument("--allow-remote", action="store_true",
+                   help="allow a non-loopback address (prints a warning; consider --signing-key)")
+    p.add_argument("--signing-key", metavar="FILE", default=None,
+                   help="MAVLink 2 signing: 64 hex digits or a passphrase (SHA-256); unsigned input is refused")
+    p.add_argument("--seed", type=int, default=None, metavar="N", help="run seed (waves, current, sensor noise)")
+    p.add_argument("--steering-channel", type=int, default=0, metavar="I",
+                   help="index of steering in HIL_ACTUATOR_CONTROLS.controls (default 0: PWM_MAIN_FUNC1 = 201)")
+    p.add_argument("--steering-reversed", action="store_true", help="negate the steering (like PWM_MAIN_REV bit)")
+    p.add_argument("--mag-field", default=None, metavar="N,E,D",
+                   help="geomagnetic field in gauss, NED (default: WMM2025 at Monterey Bay, 2026.0)")
+
+
+def add_hil_commands(sub: argparse._SubParsersAction) -> None:
+    """Register ``odrc hil`` and ``odrc autopilot`` (each with ``handler=``)."""
+    p = sub.add_parser("hil", help="serve the plant to PX4 SITL (or odrc autopilot) over MAVLink",
+                       description="MAVLink HIL bridge: the simulator side of PX4's simulator protocol "
+                                   "(TCP server; HIL_SENSOR, HIL_GPS, HIL_STATE_QUATERNION out; "
+                                   "HIL_ACTUATOR_CONTROLS in).")
+    _common(p)
+    p.add_argument("--listen", default=DEFAULT_LISTEN, metavar="tcp:HOST:PORT",
+                   help=f"where to listen (default {DEFAULT_LISTEN}; PX4 instance i connects to 4560+i)")
+    p.add_argument("--lockstep", choices=("strict", "bounded", "off"), default="bounded",
+                   help="strict: wait for an answer to every step; bounded (default): wait at most --bound-ms, "
+                        "for PX4's rover that answers at 100 Hz; off: real time, no waiting")
+    p.add_argument("--timeout", type=float, default=1.0, metavar="S",
+                   help="strict: longest wait for one answer (s, default 1)")
+    p.add_argument("--bound-ms", type=float, default=10.0, metavar="MS", help="bounded: longest wait (ms, default 10)")
+    p.add_argument("--first-actuator-wait", type=float, default=0.0, metavar="S",
+                   help="per-step wait for a client's first actuator message (s, default 0: free-wheel)")
+    p.add_argument("--failsafe", choices=("neutral", "hold"), default="neutral",
+                   help="rudder while no valid command arrives (default neutral)")
+    p.add_argument("--failsafe-timeout", type=float, default=0.2, metavar="S",
+                   help="simulated seconds without a valid command before the failsafe (default 0.2)")
+    p.add_argument("--speed", type=float, default=1.0, metavar="X",
+                   help="pace of free-running phases (no client, PX4 booting, --lockstep off), x real time; "
+                        "0 = as fast as possible")
+    p.add_argument("--no-wait", action="store_true", help="start the physics without waiting for a client")
+    p.add_argument("--connect-timeout", type=float, default=None, metavar="S",
+                   help="give up if no client connects within S (default: wait)")
+    p.add_argument("--throttle-channel", type=int, default=1, metavar="I", help="throttle index (-1: none)")
+    p.add_argument("--noise", type=float, default=1.0, metavar="SCALE",
+                   help="sensor noise and bias scale (0 = perfect sensors, default 1)")
+    p.add_argument("--origin", default=None, metavar="LAT,LON", help="geodetic origin (default Monterey Bay)")
+    p.add_argument("--log-period", type=float, default=None, metavar="S",
+                   help="log row period (default: the scenario's control period)")
+    p.add_argument("--duration", type=float, default=None, metavar="S", help="simulated seconds")
+    p.add_argument("--out", default=None, metavar="DIR", help="output folder (default runs/<scenario>-hil-<time>)")
+    p.add_argument("--no-tlog", action="store_true", help="do not write link.tlog")
+    p.add_argument("--no-plots", action="store_true")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(handler=hil_main)
+
+    p = sub.add_parser("autopilot", help="our heading autopilot as a MAVLink client of 'odrc hil'",
+                       description="Plays PX4's side: connects (retrying), heartbeats, arms, answers every "
+                                   "HIL_SENSOR with HIL_ACTUATOR_CONTROLS in lockstep; GCS link over UDP.")
+    _common(p)
+    p.add_argument("--connect", default=DEFAULT_LISTEN, metavar="tcp:HOST:PORT",
+                   help=f"the bridge (default {DEFAULT_LISTEN})")
+    p.add_argument("--controller", choices=("odrc", "lqr", "pid"), default=None,
+                   help="controller (default: the scenario's, if one of these, else odrc)")
+    p.add_argument("--state", choices=("truth", "estimated"), default="truth",
+                   help="truth: HIL_STATE_QUATERNION + odrc_truth array; estimated: HIL_SENSOR + HIL_GPS only")
+    p.add_argument("--gcs", default=DEFAULT_GCS, metavar="udp:HOST:PORT|none",
+                   help=f"ground station to send to (default {DEFAULT_GCS}; 'none' disables)")
+    p.add_argument("--gcs-bind", default="127.0.0.1", metavar="HOST", help="local address of the GCS socket")
+    p.add_argument("--no-arm", action="store_true", help="stay disarmed until a GCS arms (MAV_CMD_COMPONENT_ARM_DISARM)")
+    p.add_argument("--connect-timeout", type=float, default=60.0, metavar="S")
+    p.add_argument("--idle-timeout", type=float, default=10.0, metavar="S",
+                   help="exit if the simulator sends nothing for S seconds")
+    p.set_defaults(handler=autopilot_main)
+
+
+def _check_port(text: str, name: str, scheme: str) -> tuple[str, int]:
+    from .link import parse_endpoint
+
+    sch, host, port = parse_endpoint(text, scheme, "127.0.0.1", 4560 if scheme == "tcp" else 14550, name)
+    if sch not in (scheme, scheme + "in", scheme + "out"):
+        raise ConfigError(f"{name} = {text!r}: expected a {scheme}: address")
+    return host, port
+
+
+def bridge_config_from_args(args) -> Any:
+    from .bridge import BridgeConfig
+    from .frames import GeoOrigin
+    from .sensors import SensorNoise
+
+    host, port = _check_port(args.listen, "--listen", "tcp")
+    if not (args.noise >= 0 and math.isfinite(args.noise)):
+        raise ConfigError(f"--noise = {args.noise}: expected a scale >= 0")
+    return BridgeConfig(host=host, port=port, allow_remote=args.allow_remote, lockstep=args.lockstep,
+                        strict_timeout_s=args.timeout, bounded_wait_s=args.bound_ms / 1e3,
+                        first_actuator_wait_s=args.first_actuator_wait, failsafe=args.failsafe,
+                        failsafe_timeout_s=args.failsafe_timeout,
+                        speed_factor=math.inf if args.speed == 0 else args.speed,
+                        wait_for_peer=not args.no_wait, connect_timeout_s=args.connect_timeout,
+                        channels=_channels(args), log_period_s=args.log_period,
+                        noise=SensorNoise().scaled(args.noise), mag_field=_mag(args),
+                        origin=_origin(args.origin) if args.origin else GeoOrigin(),
+                        signing_key=_signing(args), tlog=not args.no_tlog)
+
+
+def hil_main(args) -> int:
+    """Handler of ``odrc hil``."""
+    from odrc.runner import summary_table
+
+    from .bridge import run_bridge
+
+    sc = load_any_scenario(args.scenario)
+    cfg = bridge_config_from_args(args)
+    if args.duration is not None and not args.duration > 0:
+        raise ConfigError(f"--duration = {args.duration}: expected a number of seconds > 0")
+    result = run_bridge(sc, cfg, duration_s=args.duration, out_dir=args.out, seed=args.seed,
+                        plots=not args.no_plots, progress=False if args.quiet else None, controller_label="hil")
+    if not args.quiet:
+        print(summary_table(result))
+    return 0 if result.status == "completed" else (130 if result.status == "interrupted" else 1)
+
+
+def autopilot_config_from_args(args, sc) -> Any:
+    from .autopilot import AUTOPILOT_CONTROLLERS, AutopilotConfig
+
+    host, port = _check_port(args.connect, "--connect", "tcp")
+    gcs = None
+    if args.gcs and args.gcs.lower() != "none":
+        gcs = _check_port(args.gcs, "--gcs", "udp")
+    name = args.controller
+    if name is None:
+        name = sc.sections["run"]["controller"]
+        name = name if name in AUTOPILOT_CONTROLLERS else "odrc"
+    return AutopilotConfig(host=host, port=port, allow_remote=args.allow_remote, controller=name, state=args.state,
+                           auto_arm=not args.no_arm, connect_timeout_s=args.connect_timeout,
+                           idle_timeout_s=args.idle_timeout, gcs=gcs, gcs_bind=args.gcs_bind,
+                           signing_key=_signing(args), channels=_channels(args), mag_field=_mag(args))
+
+
+def autopilot_main(args) -> int:
+    """Handler of ``odrc autopilot``."""
+    from .autopilot import MavlinkAutopilot
+
+    sc = load_any_scenario(args.scenario)
+    cfg = autopilot_config_from_args(args, sc)
+    if cfg.allow_remote and not all(_is_lo(h) for h in (cfg.host, cfg.gcs_bind, *(cfg.gcs[:1] if cfg.gcs else ()))):
+        print("odrc autopilot: WARNING: talking to a non-loopback address; anyone on that network can see and "
+              "command the vehicle" + ("" if cfg.signing_key else " (no --signing-key)"), file=sys.stderr)
+    return MavlinkAutopilot(sc, cfg, seed=args.seed).run()
+
+
+def _is_lo(host: str) -> bool:
+    from .link import is_loopback
+
+    return is_loopback(host)
+
+
+# -- odrc run --controller mavlink ------------------------------------------------------------
+def run_mavlink(scenario, *, state: str = "truth", duration_s: float | None = None, out_dir: str | Path | None = None,
+                seed: int | None = None, plots: bool = True, progress: bool | None = None,
+                controller: str | None = None, lockstep: str = "strict", signing_key_file: str | None = None,
+                noise_scale: float = 1.0, gcs: str | None = None, strict_timeout_s: float = 5.0,
+                stream: TextIO | None = None):
+    """Run ``scenario`` with our autopilot in a second process over MAVLink (``odrc run --controller mavlink``).
+
+    Starts the bridge in this process on a free loopback port (strict lockstep by default),
+    then ``sys.executable -m hil autopilot --connect tcp:127.0.0.1:PORT --state STATE ...``
+    as a child; the child's output goes to ``autopilot.log`` in the output folder.  Writes the
+    usual ``log.csv``, ``metrics.json`` and figures, plus ``link.tlog`` and ``scenario.json``
+    (the exact scenario both processes ran).  Ctrl-C / SIGTERM: both processes stop, every
+    log is kept, status ``interrupted``.
+
+    Parameters
+    ----------
+    scenario : odrc.scenario.Scenario
+    state : "truth" | "estimated"
+        What the autopilot sees (see :mod:`hil.autopilot`).
+    controller : "odrc" | "lqr" | "pid", optional
+        Default the scenario's ``run.controller`` if it is one of these, else ``odrc``.
+    gcs : "udp:HOST:PORT", optional
+        Ground-station link of the autopilot (default none).
+
+    Returns
+    -------
+    odrc.runner.RunResult
+    """
+    from odrc.runner import default_out_dir
+
+    from .autopilot import AUTOPILOT_CONTROLLERS, STATES
+    from .bridge import BridgeConfig, run_bridge
+    from .link import load_signing_key
+    from .sensors import SensorNoise
+
+    if state not in STATES:
+        raise ConfigError(f"--state = {state!r}: expected one of {', '.join(STATES)}")
+    name = controller or scenario.sections["run"]["controller"]
+    if name not in AUTOPILOT_CONTROLLERS:
+        if controller is not None:
+            raise ConfigError(f"controller = {controller!r}: expected one of {', '.join(AUTOPILOT_CONTROLLERS)}")
+        name = "odrc"
+    out = Path(out_dir) if out_dir is not None else default_out_dir(scenario, f"mavlink-{state}")
+    out.mkdir(parents=True, exist_ok=True)
+    sc_path = write_scenario_json(scenario, out / "scenario.json")
+    key = load_signing_key(signing_key_file) if signing_key_file else None
+    cfg = BridgeConfig(host="127.0.0.1", port=0, lockstep=lockstep, strict_timeout_s=strict_timeout_s,
+                       first_actuator_wait_s=strict_timeout_s, connect_timeout_s=60.0,
+                       noise=SensorNoise().scaled(noise_scale), signing_key=key)
+    child: dict[str, Any] = {}
+    log_fh = open(out / "autopilot.log", "w", encoding="utf-8")
+
+    def start_autopilot(port: int) -> None:
+        cmd = [sys.executable, "-m", "hil", "autopilot", "--scenario", str(sc_path),
+               "--connect", f"tcp:127.0.0.1:{port}", "--state", state, "--controller", name,
+               "--gcs", gcs or "none", "--connect-timeout", "60"]
+        if seed is not None:
+            cmd += ["--seed", str(seed)]
+        if signing_key_file:
+            cmd += ["--signing-key", str(signing_key_file)]
+        env = dict(os.environ)
+        root = str(Path(__file__).resolve().parents[1])
+        env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+        child["proc"] = subprocess.Popen(cmd, stdout=log_fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                         env=env)
+
+    try:
+        result = run_bridge(scenario, cfg, duration_s=duration_s, out_dir=out, seed=seed, plots=plots,
+                            progress=progress, controller_label=f"mavlink-{name}-{state}", on_open=start_autopilot,
+                            stream=stream)
+    finally:
+        proc = child.get("proc")
+        if proc is not None:
+            try:
+                proc.wait(timeout=10.0)       # the bridge closed the link: the autopilot exits by itself
+            except subprocess.TimeoutExpired:
+                proc.terminate()
+                try:
+                    proc.wait(timeout=5.0)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+                    proc.wait()
+            except KeyboardInterrupt:
+                proc.terminate()
+                proc.wait()
+        log_fh.close()
+    code = _append_child_status(out, child.get("proc"))
+    if code is not None:
+        result.metrics["autopilot_exit_code"] = code
+    return result
+
+
+def _append_child_status(out: Path, proc) -> int | None:
+    """Record the autopilot's exit code in metrics.json; returns it."""
+    path = out / "metrics.json"
+    if proc is None or not path.exists():
+        return None
+    try:
+        m = json.loads(path.read_text(encoding="utf-8"))
+        m["autopilot_exit_code"] = proc.returncode
+        path.write_text(json.dumps(m, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+    except (OSError, ValueError):
+        pass
+    return proc.returncode
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m hil hil|autopilot ...``: the two commands without odrc's own CLI (same exit codes)."""
+    from odrc.errors import OdrcError
+
+    parser = argparse.ArgumentParser(prog="python -m hil", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    add_hil_commands(sub)
+    args = parser.parse_args(argv)
+    try:
+        return args.handler(args)
+    except ConfigError as exc:
+        print(f"odrc: error: {exc}", file=sys.stderr)
+        return 2
+    except OdrcError as exc:
+        print(f"odrc: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 1

@@ -1,0 +1,272 @@
+"""Sensor synthesis: from the plant's MuJoCo sensors to what PX4's HIL_SENSOR / HIL_GPS carry.
+
+Inputs are the raw MuJoCo sensor arrays of :class:`odrc.plant.Measurement` (gyro, accel in
+body FLU; framequat of FLU in NWU; framepos and framelinvel in NWU), converted to FRD / NED
+at this boundary by :mod:`hil.frames`.  Outputs (PX4 units, ``SimulatorMavlink.cpp``
+``handle_message_hil_sensor``):
+
+=========== ========= ============================================================
+quantity    unit      model
+=========== ========= ============================================================
+gyro        rad/s     omega_FRD + b_g + n_g
+accel       m/s^2     specific force f_FRD (about -9.81 on z at rest) + b_a + n_a
+mag         gauss     R_nb^T B_NED + b_m + n_m, B_NED from :data:`EARTH_FIELD`
+abs_press.  hPa       p_atm + rho g depth (hydrostatics) + n_p
+temperature degC      :data:`WATER`.temperature_c
+GPS pos.    degE7, mm flat-earth offset of the NED position from :class:`GeoOrigin` + n_pos
+GPS vel.    cm/s NED  V_NED + n_vel (over ground)
+=========== ========= ============================================================
+
+b are constant biases drawn once from N(0, bias_std) at construction, n white noise
+N(0, std) drawn at each sample; one ``numpy.random.default_rng(seed)`` in a fixed order, so
+a run is repeatable from its seed.  Rates: the IMU every physics step, the magnetometer,
+barometer and GPS every ``round(1 / (rate dt))`` steps (100, 50 and 5 Hz by default, those
+of PX4-SITL_gazebo-classic), each flagged in ``fields_updated`` only on the steps it updated.
+
+Magnetic field model.  :data:`EARTH_FIELD` is the World Magnetic Model WMM2025 (NOAA NCEI /
+BGS, main field, coefficients ``WMM_2025.COF``) evaluated at the default origin, 36.80 N,
+121.90 W (Monterey Bay), sea level, decimal year 2026.0, and held constant for the run
+(a run covers a few kilometres and minutes):
+
+    B_NED = (22 656.2, 5 072.4, 40 798.8) nT, declination +12.62 deg, inclination 60.36 deg,
+    total intensity 46 942 nT.
+
+A different location needs a different :class:`MagneticField` (``--mag-field N,E,D``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from odrc.errors import ConfigError, check_range
+from odrc.model import GRAVITY_M_S2, RHO_SEAWATER_KG_M3
+
+from .frames import GeoOrigin, flu_to_frd, nwu_to_ned, quat_nwu_flu_to_ned_frd, quat_to_dcm
+
+NT_PER_GAUSS = 1e5
+
+
+@dataclass(frozen=True)
+class MagneticField:
+    """A constant geomagnetic field in NED (gauss), with where it comes from.
+
+    Attributes
+    ----------
+    ned_gauss : (3,) tuple
+        North, east, down components (gauss; 1 gauss = 1e5 nT).
+    source : str
+        The model, location and date it was evaluated for.
+    """
+
+    ned_gauss: tuple[float, float, float]
+    source: str = ""
+
+    def __post_init__(self) -> None:
+        v = tuple(check_range(f"mag_field[{i}]", x, -2.0, 2.0) for i, x in enumerate(self.ned_gauss))
+        if len(v) != 3 or math.hypot(v[0], v[1]) <= 0.0:
+            raise ConfigError(f"mag_field = {self.ned_gauss!r}: expected 3 components (gauss) with a "
+                              "non-zero horizontal part")
+        object.__setattr__(self, "ned_gauss", v)
+
+    @property
+    def declination_rad(self) -> float:
+        """Angle from true north to the horizontal field, positive east (rad)."""
+        return math.atan2(self.ned_gauss[1], self.ned_gauss[0])
+
+    @property
+    def inclination_rad(self) -> float:
+        """Dip angle below the horizontal (rad)."""
+        n, e, d = self.ned_gauss
+        return math.atan2(d, math.hypot(n, e))
+
+
+#: WMM2025 at 36.80 N, 121.90 W, sea level, 2026.0 (module docstring).
+EARTH_FIELD = MagneticField((22656.2 / NT_PER_GAUSS, 5072.4 / NT_PER_GAUSS, 40798.8 / NT_PER_GAUSS),
+                            "WMM2025 main field at 36.80 N, 121.90 W, sea level, decimal year 2026.0")
+#: The field written in mjcf/auv.xml (<option magnetic>, NWU tesla), as NED gauss.
+MJCF_FIELD = MagneticField((0.20, 0.0, 0.45), "mjcf/auv.xml option magnetic (2e-5, 0, -4.5e-5) T NWU")
+
+
+@dataclass(frozen=True)
+class Water:
+    """Hydrostatics of the barometer: p = p_atm + rho g depth."""
+
+    rho_kg_m3: float = RHO_SEAWATER_KG_M3
+    g_m_s2: float = GRAVITY_M_S2
+    p_atm_hpa: float = 1013.25          # ISA sea-level pressure
+    temperature_c: float = 12.0         # Monterey Bay at 5-20 m, typical
+
+
+WATER = Water()
+
+
+def pressure_hpa(depth_m: float, water: Water = WATER) -> float:
+    """Absolute pressure (hPa) at ``depth_m`` below the surface: p_atm + rho g depth / 100."""
+    return water.p_atm_hpa + water.rho_kg_m3 * water.g_m_s2 * float(depth_m) / 100.0
+
+
+def depth_from_pressure_m(p_hpa: float, water: Water = WATER) -> float:
+    """Inverse of :func:`pressure_hpa` (m)."""
+    return (float(p_hpa) - water.p_atm_hpa) * 100.0 / (water.rho_kg_m3 * water.g_m_s2)
+
+
+def mag_body_frd(q_ned_frd, field_: MagneticField) -> np.ndarray:
+    """The field in body FRD (gauss): R_nb^T B_NED for a body-to-NED quaternion."""
+    return quat_to_dcm(q_ned_frd).T @ np.asarray(field_.ned_gauss)
+
+
+@dataclass(frozen=True)
+class SensorNoise:
+    """Standard deviations of white noise (per sample) and of the constant biases.
+
+    Units: gyro rad/s, accel m/s^2, mag gauss, baro hPa, GPS position m, GPS velocity m/s.
+    The defaults are a navigation-grade MEMS IMU and a survey GPS at the surface.
+    """
+
+    gyro_std: float = 1e-3
+    gyro_bias_std: float = 2e-4
+    accel_std: float = 0.02
+    accel_bias_std: float = 0.01
+    mag_std: float = 2e-3
+    mag_bias_std: float = 1e-3
+    baro_std: float = 0.05
+    gps_pos_std: float = 0.3
+    gps_vel_std: float = 0.02
+
+    def __post_init__(self) -> None:
+        for k in self.__dataclass_fields__:
+            object.__setattr__(self, k, check_range(f"noise.{k}", getattr(self, k), 0.0, 1e3))
+
+    @classmethod
+    def none(cls) -> "SensorNoise":
+        """No noise and no bias."""
+        return cls(**{k: 0.0 for k in cls.__dataclass_fields__})
+
+    def scaled(self, factor: float) -> "SensorNoise":
+        """Every standard deviation times ``factor``."""
+        return replace(self, **{k: getattr(self, k) * factor for k in self.__dataclass_fields__})
+
+
+@dataclass(frozen=True)
+class SensorRates:
+    """Update rates (Hz) of the slower sensors; the IMU runs at the physics rate."""
+
+    mag_hz: float = 100.0
+    baro_hz: float = 50.0
+    gps_hz: float = 5.0
+
+    def divisors(self, dt: float) -> tuple[int, int, int]:
+        """Steps between updates of mag, baro and GPS for a physics step ``dt`` (s), each >= 1."""
+        out = []
+        for k in ("mag_hz", "baro_hz", "gps_hz"):
+            hz = check_range(f"rates.{k}", getattr(self, k), 0.0, 1e4, low_open=True)
+            out.append(max(1, int(round(1.0 / (hz * dt)))))
+        return tuple(out)  # type: ignore[return-value]
+
+
+#: HIL_SENSOR.fields_updated groups (PX4 SimulatorMavlink.hpp SensorSource): PX4 takes a
+#: group only when all of its bits are set.
+ACCEL_BITS = 0x7
+GYRO_BITS = 0x38
+MAG_BITS = 0x1C0
+BARO_BITS = 0x1A00          # abs_pressure (9), pressure_alt (11), temperature (12)
+DIFF_PRESS_BITS = 0x400
+
+
+@dataclass
+class SensorSample:
+    """One step's synthesised sensors (see the module table)."""
+
+    accel: np.ndarray
+    gyro: np.ndarray
+    mag: np.ndarray
+    abs_pressure_hpa: float
+    pressure_alt_m: float
+    temperature_c: float
+    fields_updated: int
+    gps: dict[str, Any] | None = None
+    truth: dict[str, Any] = field(default_factory=dict)
+
+
+class SensorSuite:
+    """Synthesises HIL_SENSOR / HIL_GPS contents from plant measurements.
+
+    Parameters
+    ----------
+    physics_dt_s : float
+        Plant step (s); sets the sample divisors.
+    noise : SensorNoise
+    rates : SensorRates
+    mag_field : MagneticField
+    origin : GeoOrigin
+    water : Water
+    seed : int or None
+        Seed of the noise generator.
+    """
+
+    def __init__(self, physics_dt_s: float, *, noise: SensorNoise | None = None, rates: SensorRates | None = None,
+                 mag_field: MagneticField = EARTH_FIELD, origin: GeoOrigin | None = None, water: Water = WATER,
+                 seed: int | None = 0) -> None:
+        self.dt = float(physics_dt_s)
+        self.noise = SensorNoise() if noise is None else noise
+        self.rates = SensorRates() if rates is None else rates
+        self.mag_field = mag_field
+        self.origin = GeoOrigin() if origin is None else origin
+        self.water = water
+        self.mag_div, self.baro_div, self.gps_div = self.rates.divisors(self.dt)
+        self._rng = np.random.default_rng(seed)
+        n = self.noise
+        self.gyro_bias = self._rng.normal(0.0, 1.0, 3) * n.gyro_bias_std
+        self.accel_bias = self._rng.normal(0.0, 1.0, 3) * n.accel_bias_std
+        self.mag_bias = self._rng.normal(0.0, 1.0, 3) * n.mag_bias_std
+        self._mag = np.zeros(3)
+        self._baro = (pressure_hpa(0.0, water), 0.0)
+
+    def _white(self, std: float, size: int | None = None):
+        if std == 0.0:
+            return np.zeros(size) if size else 0.0
+        return self._rng.normal(0.0, std, size)
+
+    def sample(self, meas: Any, step: int) -> SensorSample:
+        """Sensors at plant step ``step`` (0, 1, ...) from ``meas`` (odrc.plant.Measurement)."""
+        n = self.noise
+        q = quat_nwu_flu_to_ned_frd(meas.quat)
+        gyro = flu_to_frd(meas.gyro) + self.gyro_bias + self._white(n.gyro_std, 3)
+        accel = flu_to_frd(meas.accel) + self.accel_bias + self._white(n.accel_std, 3)
+        fields = ACCEL_BITS | GYRO_BITS
+        if step % self.mag_div == 0:
+            self._mag = mag_body_frd(q, self.mag_field) + self.mag_bias + self._white(n.mag_std, 3)
+            fields |= MAG_BITS
+        depth = -float(meas.pos[2])
+        if step % self.baro_div == 0:
+            p = pressure_hpa(depth, self.water) + float(self._white(n.baro_std))
+            self._baro = (p, -depth_from_pressure_m(p, self.water))
+            fields |= BARO_BITS
+        pos = nwu_to_ned(meas.pos)
+        vel = nwu_to_ned(meas.linvel)
+        gps = None
+        if step % self.gps_div == 0:
+            pn = pos + self._white(n.gps_pos_std, 3)
+            vn = vel + self._white(n.gps_vel_std, 3)
+            lat, lon, alt = self.origin.geodetic(*pn)
+            gps = {"lat": int(round(lat * 1e7)), "lon": int(round(lon * 1e7)), "alt": int(round(alt * 1e3)),
+                   "vn": _int16(vn[0] * 100), "ve": _int16(vn[1] * 100), "vd": _int16(vn[2] * 100),
+                   "vel": min(65534, int(round(math.hypot(vn[0], vn[1]) * 100))),
+                   "cog": int(round(math.degrees(math.atan2(vn[1], vn[0])) * 100)) % 36000}
+        lat, lon, alt = self.origin.geodetic(*pos)
+        f_true = flu_to_frd(meas.accel)
+        acc_ned = quat_to_dcm(q) @ f_true + np.array([0.0, 0.0, self.water.g_m_s2])
+        truth = {"q": q, "rates": np.array([meas.p, meas.q, meas.r]), "pos": pos, "vel": vel, "acc_ned": acc_ned,
+                 "lat": int(round(lat * 1e7)), "lon": int(round(lon * 1e7)), "alt": int(round(alt * 1e3)),
+                 "vel_body": np.array([meas.u_abs, meas.v_abs, meas.w_abs])}
+        return SensorSample(accel=accel, gyro=gyro, mag=self._mag.copy(), abs_pressure_hpa=self._baro[0],
+                            pressure_alt_m=self._baro[1], temperature_c=self.water.temperature_c,
+                            fields_updated=fields, gps=gps, truth=truth)
+
+
+def _int16(x: float) -> int:
+    return int(max(-32768, min(32767, round(x))))

@@ -34,6 +34,9 @@ class Sea:
     phases : (N,) initial phases eps_i (rad)
     direction_rad : propagation direction (world, rad)
     encounter : "none" | "fixed" | "follow"
+    amplitude_scale : amplitude a of the unit oscillators, w(0) = a [cos eps_i, -omega_i sin eps_i]
+        (the scenario's ``initial.wave_state_scale``): the plant's sea is d = a sum gain_i cos theta_i,
+        so the design's H stays as given while the sea itself is scaled
     """
 
     omega: np.ndarray
@@ -42,6 +45,7 @@ class Sea:
     phases: np.ndarray
     direction_rad: float
     encounter: str
+    amplitude_scale: float = 1.0
 
     @property
     def n(self) -> int:
@@ -75,11 +79,12 @@ def build_sea(sc: Scenario, seed: int | None = None) -> Sea:
     w = dict(sc.sections["wave"])
     if seed is not None:
         w["seed"] = seed
+    scale = sc.sections["initial"]["wave_state_scale"]
     speed = sc.sections["model"]["speed_m_s"]
     direction = math.radians(w["direction_deg"])
     empty = np.zeros(0)
     if w["spectrum"] == "none" or (w["significant_height_m"] == 0.0 and w["gains"] is None):
-        return Sea(empty, empty, empty, empty, direction, w["encounter"])
+        return Sea(empty, empty, empty, empty, direction, w["encounter"], scale)
     if w["frequencies_rad_s"] is not None:
         omega = np.asarray(w["frequencies_rad_s"], float)
         d_omega = np.gradient(omega) if omega.size > 1 else np.array([w["omega_max_rad_s"] - w["omega_min_rad_s"]])
@@ -110,7 +115,7 @@ def build_sea(sc: Scenario, seed: int | None = None) -> Sea:
     if w["gains"] is not None:
         keep[:] = True
     return Sea(omega[keep], design_freq[keep], gains[keep], np.asarray(phases, float)[keep], direction,
-               w["encounter"])
+               w["encounter"], scale)
 
 
 def build_design(sc: Scenario, model: SwayYawModel | None = None, sea: Sea | None = None) -> OdrcDesign:
@@ -124,9 +129,9 @@ def build_design(sc: Scenario, model: SwayYawModel | None = None, sea: Sea | Non
 
 
 def initial_wave_state(sc: Scenario, sea: Sea | None = None) -> np.ndarray:
-    """w(0) = scale [cos eps_i, -omega_i sin eps_i] (unit oscillators, see :mod:`odrc.waves`)."""
+    """w(0) = a [cos eps_i, -omega_i sin eps_i] (oscillators of amplitude a, see :class:`Sea`)."""
     sea = build_sea(sc) if sea is None else sea
-    return sc.sections["initial"]["wave_state_scale"] * waves.exosystem_state(0.0, sea.design_frequencies, sea.phases)
+    return sea.amplitude_scale * waves.exosystem_state(0.0, sea.design_frequencies, sea.phases)
 
 
 def run_seeds(seed: int | None) -> dict[str, int | None]:
@@ -148,10 +153,19 @@ def build_plant_config(sc: Scenario, seed: int | None = None, sea: Sea | None = 
                             speed_std_m_s=c["variation_std_m_s"], direction_std_rad=math.radians(c["direction_std_deg"]),
                             time_constant_s=c["variation_time_constant_s"],
                             seed=c["seed"] if seeds["current"] is None else seeds["current"])
-    wave = WaveConfig(frequencies_rad_s=tuple(sea.omega), gains=tuple(sea.gains), phases_rad=tuple(sea.phases),
+    wave = WaveConfig(frequencies_rad_s=tuple(sea.omega), gains=tuple(sea.amplitude_scale * sea.gains),
+                      phases_rad=tuple(sea.phases),
                       direction_rad=sea.direction_rad, encounter=sea.encounter)
     return PlantConfig(model=build_model(sc), physics_dt_s=p["physics_dt_s"], integrator=p["integrator"],
                        wave=wave, current=current, rudder_limit_rad=math.radians(r["limit_deg"]),
                        rudder_rate_rad_s=math.radians(r["rate_deg_s"]), seabed_depth_m=p["seabed_depth_m"],
                        start_depth_m=p["start_depth_m"], psi0_rad=nominal_heading_rad(sc),
                        v0_m_s=ini["sway_m_s"], r0_rad_s=math.radians(ini["yaw_rate_deg_s"]))
+
+
+def exosystem_state_of(plant, sea: Sea):
+    """The true w of the design's exosystem, from the plant's unit oscillators (for the oracle)."""
+    scale = sea.amplitude_scale
+    if scale == 1.0:
+        return plant.wave_state
+    return lambda: scale * plant.wave_state()

@@ -13,6 +13,7 @@ import sys
 from typing import Sequence
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from .errors import ConfigError, OdrcError
 
@@ -57,10 +58,9 @@ def approx_report(scenario, iterations: int | None = None, horizon_s: float | No
     sea = build_sea(scenario)
     design = build_design(scenario, sea=sea)
     x0, w0 = scenario.x0, initial_wave_state(scenario, sea)
-    res = successive_approximation(design, x0, w0, horizon, dt, n)
-    J = []
-    for k, g in enumerate(res.g, start=1):
-        J.append(closed_loop(design, x0, w0, res.t, None if k == 1 else g).J)
+    with threadpool_limits(limits=1, user_api="blas"):  # small matrices: threads only cost
+        res = successive_approximation(design, x0, w0, horizon, dt, n)
+        J = [closed_loop(design, x0, w0, res.t, None if k == 1 else g).J for k, g in enumerate(res.g, start=1)]
     dJ = [abs(J[k - 1] - J[k]) / J[k] if math.isfinite(J[k]) and math.isfinite(J[k - 1]) and J[k] > 0 else None
           for k in range(1, len(J))]
     eps = a["epsilon"]

@@ -21,7 +21,7 @@ from typing import Any, Iterator, TextIO
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from .build import build_design, build_plant_config, build_sea, run_seeds
+from .build import build_design, build_plant_config, build_sea, exosystem_state_of, run_seeds
 from .errors import ConfigError, SimulationError
 from .recorder import RunRecorder
 from .scenario import Scenario
@@ -184,7 +184,8 @@ def run_scenario(sc: Scenario, *, controller: str | None = None, duration_s: flo
     # The loop's matrices are 4x4 to 20x20: BLAS threads only add overhead (25 % here) and
     # oversubscribe the cores when sweeps run one process per core.
     with threadpool_limits(limits=1, user_api="blas"), Plant(pcfg) as plant:
-        ctrl = make_controller(name, design, dt=control_dt, reference=reference, wave_state=plant.wave_state,
+        ctrl = make_controller(name, design, dt=control_dt, reference=reference,
+                               wave_state=exosystem_state_of(plant, sea),
                                rudder_limit_rad=pcfg.rudder_limit_rad, **(controller_options or {}))
         rec = RunRecorder(out, Q=design.Q, R=float(design.R[0, 0]), rudder_limit_rad=pcfg.rudder_limit_rad,
                           physics_dt_s=pcfg.physics_dt_s, title=f"{sc.name} / {name}")

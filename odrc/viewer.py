@@ -11,7 +11,7 @@ def view_scenario(sc: Scenario, *, controller: str | None = None, duration_s: fl
     """Run the scenario's closed loop and show it in ``mujoco.viewer`` until the window closes."""
     import mujoco.viewer
 
-    from .build import build_design, build_plant_config, build_sea
+    from .build import build_design, build_plant_config, build_sea, exosystem_state_of
     from .controllers import make_controller
     from .controllers.reference import HeadingReference
     from .plant import Plant
@@ -26,7 +26,8 @@ def view_scenario(sc: Scenario, *, controller: str | None = None, duration_s: fl
     n_sub = int(round(control_dt / pcfg.physics_dt_s))
     reference = HeadingReference(heading_reference(sc))
     with Plant(pcfg) as plant:
-        ctrl = make_controller(name, design, dt=control_dt, reference=reference, wave_state=plant.wave_state,
+        ctrl = make_controller(name, design, dt=control_dt, reference=reference,
+                               wave_state=exosystem_state_of(plant, sea),
                                rudder_limit_rad=pcfg.rudder_limit_rad)
         with mujoco.viewer.launch_passive(plant.model, plant.data) as viewer:
             start = time.monotonic()

@@ -131,3 +131,22 @@ def test_printed_squares_small_step():
     log, ref, _ = run_and_reference(cfg, lambda m: math.radians(-5.0))
     for k in ("psi", "r", "v"):
         assert np.max(np.abs(log[k] - getattr(ref, k))) < TOL, k
+
+
+@pytest.mark.parametrize("name", sorted(MODELS))
+def test_closed_odrc_loop_matches_reference(name):
+    """The ODRC law (observer mode) closing the loop on MuJoCo, a 20 deg heading change in waves."""
+    from odrc.controllers import HeadingReference, make_controller
+    from odrc.design import design_odrc
+    from odrc.waves import exosystem
+
+    cfg = PlantConfig(MODELS[name], wave=WaveConfig(PAPER_FREQS, wave_gains(name), (0.3, 1.2)))
+    F, H = exosystem(PAPER_FREQS, wave_gains(name))
+    design = design_odrc(MODELS[name], np.eye(4), 5.0, F, H)
+    ctrl = make_controller("odrc", design, dt=0.04, rudder_limit_rad=cfg.rudder_limit_rad,
+                           reference=HeadingReference([(0.0, 0.0), (10.0, math.radians(20.0))]))
+    log, ref, _ = run_and_reference(cfg, lambda m: ctrl.update(m.t, m))
+    err = {k: float(np.max(np.abs(log[k] - getattr(ref, k)))) for k in ("psi", "r", "v")}
+    assert max(err.values()) < TOL, err
+    assert np.max(np.abs(log["rudder"])) > math.radians(2.0)        # the controller really steered
+    assert abs(np.mean(log["psi"][-1000:]) - math.radians(20.0)) < math.radians(10.0)  # and turned

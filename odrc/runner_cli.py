@@ -28,6 +28,15 @@ def add_run_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress and no summary")
     p.set_defaults(handler=_run)
 
+    p = sub.add_parser("compare", help="several controllers on the same scenarios and seed, side by side")
+    p.add_argument("--scenarios", default="paper,waves", help="comma-separated names or files")
+    p.add_argument("--controllers", default="odrc,odrc-oracle,lqr,pid", help="comma-separated controllers")
+    p.add_argument("--duration", type=float, default=None, metavar="S")
+    p.add_argument("--seed", type=int, default=1, metavar="N")
+    p.add_argument("--out", default=None, metavar="DIR", help="keep the runs here (default: a temporary folder)")
+    p.add_argument("--markdown", action="store_true", help="print a Markdown table")
+    p.set_defaults(handler=_compare)
+
     p = sub.add_parser("view", help="open MuJoCo's interactive viewer on a running scenario")
     _add_scenario(p)
     p.add_argument("--controller", choices=RUN_CONTROLLERS[:-1], default=None)
@@ -59,6 +68,21 @@ def _run(args: argparse.Namespace) -> int:
     if not args.quiet:
         print(summary_table(result))
     return 0 if result.status == "completed" else (130 if result.status == "interrupted" else 1)
+
+
+def _compare(args: argparse.Namespace) -> int:
+    from .compare import compare, format_table
+
+    controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    bad = [c for c in controllers if c not in RUN_CONTROLLERS[:-1]]
+    if bad:
+        raise ConfigError(f"--controllers: {bad[0]!r} is not one of {', '.join(RUN_CONTROLLERS[:-1])}")
+    if args.duration is not None and not args.duration > 0:
+        raise ConfigError(f"--duration = {args.duration}: expected a number of seconds > 0")
+    rows = compare([s.strip() for s in args.scenarios.split(",") if s.strip()], controllers,
+                   duration_s=args.duration, seed=args.seed, out_dir=args.out)
+    print(format_table(rows, markdown=args.markdown))
+    return 0
 
 
 def has_display() -> bool:

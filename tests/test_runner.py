@@ -147,3 +147,16 @@ def test_metrics_on_a_known_log():
     assert m["J"] == pytest.approx(np.trapezoid(psi_e**2 + 5 * 0.01, t) / 10.0)
     assert math.isnan(settling_time(t, np.ones_like(t), np.zeros_like(t)))
     assert LOG_COLUMNS[:len(REQUIRED_COLUMNS)] == tuple(REQUIRED_COLUMNS)
+
+
+def test_compare_runs_every_pair_on_the_same_sea(tmp_path):
+    res = odrc("compare", "--scenarios", "waves", "--controllers", "odrc,lqr", "--duration", "6", "--seed", "2",
+               "--out", str(tmp_path), "--markdown")
+    assert res.returncode == 0, res.stderr
+    lines = [l for l in res.stdout.splitlines() if l.startswith("| waves")]
+    assert [l.split("|")[2].strip() for l in lines] == ["odrc", "lqr"]
+    a, b = (read_log(tmp_path / f"waves-{c}" / "log.csv") for c in ("odrc", "lqr"))
+    np.testing.assert_array_equal(a["wave_d"][:1], b["wave_d"][:1])      # same sea at t = 0
+    assert not np.array_equal(a["rudder_cmd"], b["rudder_cmd"])          # different controllers
+    bad = odrc("compare", "--controllers", "odrc,bogus")
+    assert bad.returncode == 2 and "'bogus' is not one of" in bad.stderr

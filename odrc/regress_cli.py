@@ -1,0 +1,183 @@
+"""``odrc regress``, ``odrc sweep`` and ``odrc sweep-plot`` (hooked into :mod:`odrc.cli`).
+
+Exit codes: 0 passed / completed, 1 a metric got worse (regress) or a run failed, 2 bad
+input (one line on stderr naming the option or field), 130 a sweep interrupted by Ctrl-C or
+SIGTERM (its finished rows are kept; ``--resume`` continues).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from .errors import ConfigError
+
+DEFAULT_BASELINES = "tests/baselines"
+
+
+def add_regress_commands(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("regress", help="run the regression suite and compare every metric with its baseline",
+                       description="Run scenario x controller cases with fixed seeds and compare every metric of "
+                                   "metrics.json with the committed baseline (tests/baselines/<scenario>__<controller>"
+                                   ".json). Exit 1 when a metric got worse beyond its tolerance.")
+    p.add_argument("--update", action="store_true", help="rewrite the baselines from these runs and show the diff")
+    p.add_argument("--controllers", default=None, metavar="A,B",
+                   help="closed-loop controllers (default odrc,lqr,pid); manoeuvre scenarios run their own")
+    p.add_argument("--scenarios", default=None, metavar="A,B",
+                   help="scenario names or files (default: the cases that have baselines; with --update: all shipped)")
+    p.add_argument("--baselines", default=DEFAULT_BASELINES, metavar="DIR",
+                   help=f"baseline folder (default {DEFAULT_BASELINES})")
+    p.add_argument("--workers", type=int, default=None, metavar="N", help="parallel processes (default: CPUs)")
+    p.add_argument("--keep", default=None, metavar="DIR", help="keep each run's log.csv and metrics.json here")
+    p.add_argument("--only-changes", action="store_true", help="print only the metrics that are not ok")
+    p.set_defaults(handler=_regress)
+
+    p = sub.add_parser("sweep", help="grid of runs over sea state, current and seeds -> CSV and heat maps",
+                       description="Runs every combination of the grid for each controller; one CSV row per run "
+                                   "(parameters and every metric) written as runs finish. Ranges are start:stop:step "
+                                   "(stop included), lists a,b,c, or one value; an option left out takes the base "
+                                   "scenario's value. Directions in degrees relative to the heading: wave 0 = "
+                                   "following sea, 180 = head sea; current = where the water flows to.")
+    from .cli import _add_scenario
+
+    _add_scenario(p)
+    p.set_defaults(scenario="moderate")
+    p.add_argument("--hs", default=None, metavar="RANGE", help="significant wave height H1/3 (m), e.g. 0:6:0.5")
+    p.add_argument("--wave-dir", default=None, metavar="RANGE", help="wave direction rel. to heading (deg), e.g. 0:330:30")
+    p.add_argument("--current", default=None, metavar="RANGE", help="current speed (m/s)")
+    p.add_argument("--current-dir", default=None, metavar="RANGE", help="current direction rel. to heading (deg)")
+    p.add_argument("--seeds", type=int, default=1, metavar="N", help="run seeds seed-base .. seed-base+N-1 (default 1)")
+    p.add_argument("--seed-base", type=int, default=0, metavar="K", help="first seed (default 0)")
+    p.add_argument("--controllers", default="odrc,lqr", metavar="A,B", help="controllers (default odrc,lqr)")
+    p.add_argument("--duration", type=float, default=60.0, metavar="S", help="simulated seconds per run (default 60)")
+    p.add_argument("--workers", type=int, default=None, metavar="N", help="parallel workers (default: CPUs)")
+    p.add_argument("--backend", default="local", choices=("local", "dask"),
+                   help="local processes (default) or a Dask cluster")
+    p.add_argument("--address", default=None, metavar="URL",
+                   help="with --backend dask: scheduler address (default: start a local cluster of --workers)")
+    p.add_argument("--out", default="sweep.csv", metavar="CSV", help="results file (default sweep.csv)")
+    p.add_argument("--resume", action="store_true", help="keep the finished rows of --out and run only the rest")
+    p.add_argument("--retry-errors", action="store_true", help="with --resume: run the rows with status error again")
+    p.add_argument("--overwrite", action="store_true", help="start --out afresh")
+    p.add_argument("--plots", default=None, metavar="DIR", help="figure folder (default: beside --out)")
+    p.add_argument("--no-plots", action="store_true", help="skip the heat maps")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(handler=_sweep)
+
+    p = sub.add_parser("sweep-plot", help="heat maps and the ODRC-minus-LQR difference of a sweep CSV")
+    p.add_argument("csv", help="sweep results file")
+    p.add_argument("--plots", default=None, metavar="DIR", help="figure folder (default: beside the CSV)")
+    p.add_argument("--pair", default="odrc,lqr", metavar="A,B", help="difference A - B (default odrc,lqr)")
+    p.set_defaults(handler=_sweep_plot)
+
+
+def _positive_workers(n: int | None) -> int:
+    from .regress import default_workers
+
+    if n is None:
+        return default_workers()
+    if n < 1:
+        raise ConfigError(f"--workers = {n}: expected an integer >= 1")
+    return n
+
+
+def _regress(args: argparse.Namespace) -> int:
+    from . import regress
+
+    workers = _positive_workers(args.workers)
+    ctrls = regress.parse_list("--controllers", args.controllers) if args.controllers else None
+    scens = regress.parse_list("--scenarios", args.scenarios) if args.scenarios else None
+    base_dir = Path(args.baselines)
+    if not args.update and not base_dir.is_dir():
+        raise ConfigError(f"--baselines = {args.baselines!r}: no such folder; expected the baseline folder "
+                          f"(run from the repository root, or odrc regress --update to create it)")
+    cases = regress.select_cases(base_dir, scens, ctrls, all_shipped=args.update)
+    if not cases:
+        raise ConfigError(f"--baselines = {args.baselines!r}: no baseline files (<scenario>__<controller>.json) "
+                          f"match; expected some, or odrc regress --update to write them")
+    print(f"odrc regress: {len(cases)} cases on {min(workers, len(cases))} workers, baselines in {base_dir}",
+          file=sys.stderr)
+    done = [0]
+
+    def tick(res):
+        done[0] += 1
+        state = "error" if res.error else res.metrics.get("status")
+        print(f"  [{done[0]:>3}/{len(cases)}] {res.case.label} ({state}, {res.wall_s:.1f} s)", file=sys.stderr)
+
+    out = regress.run_regression(cases, base_dir, workers, args.keep, on_result=tick)
+    for rep in out.reports:
+        print(regress.format_report(rep, args.only_changes))
+        print()
+    print(regress.summary(out.reports, out.wall_s))
+    if not args.update:
+        return out.exit_code
+    print("\n--update:")
+    for rep in out.reports:
+        what, diff = regress.update_baseline(rep.result, base_dir)
+        print(f"  {rep.case.key}.json: {what}")
+        if diff:
+            print(diff, end="" if diff.endswith("\n") else "\n")
+    return 0
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from . import regress
+    from .scenario import load_scenario
+    from .sweep import plots
+    from .sweep.engine import run_sweep
+    from .sweep.grid import grid_from_options
+    from .sweep.results import read_rows
+
+    sc = load_scenario(args.scenario)
+    workers = _positive_workers(args.workers)
+    ctrls = regress.parse_list("--controllers", args.controllers)
+    grid = grid_from_options(sc, controllers=ctrls, duration_s=args.duration, hs=args.hs, wave_dir=args.wave_dir,
+                             current=args.current, current_dir=args.current_dir, seeds=args.seeds,
+                             seed_base=args.seed_base)
+    if args.retry_errors and not args.resume:
+        raise ConfigError("--retry-errors: expected together with --resume")
+    if args.resume and args.overwrite:
+        raise ConfigError("--overwrite: expected either --resume or --overwrite, not both")
+    if not args.quiet:
+        print(f"odrc sweep: {len(grid)} runs of {args.duration:g} s on scenario {sc.name!r} "
+              f"({len(grid.hs_m)} H1/3 x {len(grid.wave_dir_deg)} wave dir x {len(grid.current_m_s)} current x "
+              f"{len(grid.current_dir_deg)} current dir x {len(grid.seeds)} seeds x {len(ctrls)} controllers), "
+              f"backend {args.backend}" + (f" at {args.address}" if args.address else f", {workers} workers")
+              + f" -> {args.out}", file=sys.stderr)
+    res = run_sweep(grid, sc, args.out, backend=args.backend, workers=workers, address=args.address,
+                    resume=args.resume, overwrite=args.overwrite, retry_errors=args.retry_errors,
+                    progress=not args.quiet)
+    if not args.quiet:
+        print(f"odrc sweep: {res.status}: {res.done} runs in {res.wall_s:.1f} s ({res.runs_per_minute:.1f} runs/min)"
+              + (f", {res.skipped} kept from before" if res.skipped else "")
+              + (f", {res.errors} with status error" if res.errors else "") + f"; rows in {res.csv_path}",
+              file=sys.stderr)
+    if res.status != "completed":
+        print(f"odrc sweep: interrupted; continue with the same command and --resume", file=sys.stderr)
+        return 130
+    if not args.no_plots:
+        rows = read_rows(args.out)
+        pair = ("odrc", "lqr")
+        out_dir = Path(args.plots) if args.plots else Path(args.out).resolve().parent
+        for path in plots.sweep_figures(rows, out_dir, Path(args.out).stem, pair, title=f"sweep on {sc.name}, "
+                                        f"{args.duration:g} s runs"):
+            print(f"odrc sweep: figure {path}", file=sys.stderr)
+        print(plots.summary_by_hs(rows, *pair))
+    return 1 if res.errors else 0
+
+
+def _sweep_plot(args: argparse.Namespace) -> int:
+    from . import regress
+    from .sweep import plots
+    from .sweep.results import read_rows
+
+    pair = regress.parse_list("--pair", args.pair)
+    if len(pair) != 2:
+        raise ConfigError(f"--pair = {args.pair!r}: expected two controllers A,B")
+    rows = read_rows(args.csv)
+    out_dir = Path(args.plots) if args.plots else Path(args.csv).resolve().parent
+    for path in plots.sweep_figures(rows, out_dir, Path(args.csv).stem, tuple(pair)):
+        print(f"odrc sweep-plot: figure {path}", file=sys.stderr)
+    print(plots.summary_by_hs(rows, *pair))
+    return 0

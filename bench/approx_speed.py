@@ -21,7 +21,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-from odrc.approx import _held, exosystem_trajectory, successive_approximation, zoh_matrices  # noqa: E402
+from odrc.approx import exosystem_trajectory, successive_approximation, zoh_matrices  # noqa: E402
 from odrc.design import solve_feedforward_gain, solve_riccati  # noqa: E402
 from odrc.scenario import load_scenario  # noqa: E402
 from odrc.build import build_design, build_sea, initial_wave_state  # noqa: E402

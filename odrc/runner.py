@@ -18,7 +18,6 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any, Iterator, TextIO
 
-import numpy as np
 from threadpoolctl import threadpool_limits
 
 from .build import build_design, build_plant_config, build_sea, exosystem_state_of, run_seeds

@@ -21,7 +21,7 @@ import scipy.linalg
 import scipy.optimize
 
 from odrc.controllers import (Controller, HeadingIntegrator, HeadingReference, LqrController, OdrcController,
-                              PidController, ResidualDisturbance, RudderStep, WaveObserver, ZigZag, make_controller, nomoto_first_order,
+                              ResidualDisturbance, RudderStep, WaveObserver, ZigZag, make_controller, nomoto_first_order,
                               pid_gains, reduced_gain, select_order, ssa)
 from odrc.design import design_odrc
 from odrc.errors import ConfigError

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from conftest import PAPER_FREQS, PAPER_GAINS, PAPER_P, PAPER_PBAR
+from conftest import PAPER_FREQS, PAPER_P, PAPER_PBAR
 from odrc.design import (design_odrc, observer_gain, observer_poles, riccati_residual, solve_riccati,
                          sylvester_residual)
 from odrc.errors import DesignError

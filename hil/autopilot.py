@@ -78,6 +78,7 @@ class AutopilotConfig:
     gains: EstimatorGains = field(default_factory=EstimatorGains)
     system_id: int = 1
     component_id: int = 1
+    spin_s: float = 0.0
 
     def __post_init__(self) -> None:
         if self.state not in STATES:
@@ -195,9 +196,11 @@ class MavlinkAutopilot:
     def _handshake(self) -> None:
         mav = self.link.mav
         m2 = P.mavlink2
-        want = {P.MSG_HIL_STATE_QUATERNION: 0.0 if self.cfg.state == "truth" else -1.0}
+        # truth is needed at the control instants only: ask for it at the control period
+        period = float(self.ctrl_us)
+        want = {P.MSG_HIL_STATE_QUATERNION: period if self.cfg.state == "truth" else -1.0}
         if self.cfg.state == "truth":
-            want[P.MSG_DEBUG_FLOAT_ARRAY] = 0.0
+            want[P.MSG_DEBUG_FLOAT_ARRAY] = period
         msgs = [mav.command_long_encode(0, 0, m2.MAV_CMD_SET_MESSAGE_INTERVAL, 0, float(mid), interval, 0, 0, 0, 0, 0)
                 for mid, interval in want.items()]
         msgs.append(mav.heartbeat_encode(m2.MAV_TYPE_SUBMARINE, m2.MAV_AUTOPILOT_GENERIC,
@@ -244,10 +247,11 @@ class MavlinkAutopilot:
             self.estimator.update_imu(t, (msg.xgyro, msg.ygyro, msg.zgyro), (msg.xacc, msg.yacc, msg.zacc), mag)
         out = []
         mav = self.link.mav
-        if self._next_us is None or t_us >= self._next_us:
-            self._next_us = t_us + self.ctrl_us if self._next_us is None else self._next_us + self.ctrl_us
-            if self._next_us <= t_us:
-                self._next_us = t_us + self.ctrl_us
+        rel = t_us - P.TIME_OFFSET_US
+        if self._next_us is None:          # control instants on the grid t = j control_dt
+            self._next_us = -(-rel // self.ctrl_us) * self.ctrl_us
+        if rel >= self._next_us:
+            self._next_us = (rel // self.ctrl_us + 1) * self.ctrl_us
             meas = self._measurement(t)
             if self.armed and meas is not None:
                 u = float(self.ctrl.update(t, meas))
@@ -327,7 +331,7 @@ class MavlinkAutopilot:
                 sock = self.connect()
                 mav = new_mavlink(cfg.system_id, cfg.component_id, signing_key=cfg.signing_key,
                                   link_id=LINK_ID_AUTOPILOT)
-                self.link = MavlinkLink(sock, mav, self.stats)
+                self.link = MavlinkLink(sock, mav, self.stats, spin_s=cfg.spin_s)
                 if cfg.auto_arm:
                     self.arm(True)
                 self._handshake()
@@ -353,14 +357,18 @@ class MavlinkAutopilot:
         socks = [link.sock] + ([gcs.sock] if gcs is not None else [])
         last_rx = time.monotonic()
         while True:
-            r, _, _ = select.select(socks, [], [], 0.1)
+            try:
+                msgs = link.receive(self.cfg.spin_s)          # spins at most spin_s, never blocks
+                r = [link.sock] if msgs else []
+                if not msgs:
+                    r, _, _ = select.select(socks, [], [], 0.1)
+                    if link.sock in r:
+                        msgs = link.receive(0.0)
+            except LinkClosed as exc:
+                self._say(f"simulator link closed ({exc})")
+                return EXIT_OK
             now = time.monotonic()
-            if link.sock in r:
-                try:
-                    msgs = link.receive(0.0)
-                except LinkClosed as exc:
-                    self._say(f"simulator link closed ({exc})")
-                    return EXIT_OK
+            if msgs:
                 last_rx = now
                 out = []
                 for m in msgs:

@@ -22,7 +22,7 @@ Lockstep modes (an *answer* to step k is a valid HIL_ACTUATOR_CONTROLS whose
 * ``strict``: wait for the answer, at most ``strict_timeout_s`` (wall) per step; on timeout
   hold the last command and count ``lockstep_timeouts``.  For peers that answer every
   HIL_SENSOR (our autopilot; PX4 multicopter/UUV allocation runs at the gyro rate).
-* ``bounded``: wait at most ``min(bounded_wait_s, max(1 ms, 5 x the mean answer latency))``,
+* ``bounded``: wait at most ``min(bounded_wait_s, max(0.5 ms, 5 x the mean answer latency))``,
   then hold the last command.  For PX4's Rover-Ackermann, whose controller runs at 100 Hz and
   so answers only about every 2.5th 250 Hz step (``bounded_misses`` counts the steps without
   an answer; they are normal there).
@@ -92,6 +92,8 @@ class BridgeConfig:
     signing_key : 32-byte MAVLink 2 key; then everything sent is signed and unsigned input refused.
     tlog : write ``link.tlog`` in the output folder.
     system_id, component_id : our MAVLink address (Gazebo-classic uses 1/200).
+    spin_s : poll the socket without blocking this long before sleeping in a lockstep wait
+        (:class:`hil.link.MavlinkLink`); 0 = never.
     """
 
     host: str = "127.0.0.1"
@@ -117,6 +119,7 @@ class BridgeConfig:
     tlog: bool = True
     system_id: int = 1
     component_id: int = 200
+    spin_s: float = 0.0
 
     def __post_init__(self) -> None:
         if self.lockstep not in LOCKSTEP_MODES:
@@ -250,7 +253,7 @@ class HilBridge:
             self._drop_peer(reason="replaced by a new connection")
         mav = new_mavlink(self.cfg.system_id, self.cfg.component_id, signing_key=self.cfg.signing_key,
                           link_id=LINK_ID_BRIDGE)
-        self.link = MavlinkLink(sock, mav, self.stats, self.tlog)
+        self.link = MavlinkLink(sock, mav, self.stats, self.tlog, spin_s=self.cfg.spin_s)
         self.faults.connections += 1
         self._first_actuator = False
         self._streams = dict(P.STREAM_DEFAULTS)
@@ -366,7 +369,8 @@ class HilBridge:
             if cfg.lockstep == "strict":
                 bound = cfg.strict_timeout_s
             else:
-                bound = min(cfg.bounded_wait_s, max(1e-3, 5.0 * self._latency)) if self._latency else cfg.bounded_wait_s
+                bound = (min(cfg.bounded_wait_s, max(5e-4, 5.0 * self._latency)) if self._latency
+                         else cfg.bounded_wait_s)
             deadline = start + bound
             while self.link is not None:
                 if self._receive(max(0.0, deadline - time.monotonic()), t_sim, t_usec):

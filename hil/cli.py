@@ -107,6 +107,12 @@ def _mag(args):
     return MagneticField(_triple(args.mag_field, "--mag-field"), "given with --mag-field")
 
 
+def _spin(args) -> float:
+    if not (0.0 <= args.spin_us <= 1e6):
+        raise ConfigError(f"--spin-us = {args.spin_us}: expected 0..1000000 microseconds")
+    return args.spin_us * 1e-6
+
+
 def _common(p: argparse.ArgumentParser) -> None:
     from odrc.cli import _add_scenario
 
@@ -121,6 +127,8 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steering-reversed", action="store_true", help="negate the steering (like PWM_MAIN_REV bit)")
     p.add_argument("--mag-field", default=None, metavar="N,E,D",
                    help="geomagnetic field in gauss, NED (default: WMM2025 at Monterey Bay, 2026.0)")
+    p.add_argument("--spin-us", type=float, default=0.0, metavar="US",
+                   help="busy-poll the link this long before sleeping (lower lockstep latency on VMs, more CPU)")
 
 
 def add_hil_commands(sub: argparse._SubParsersAction) -> None:
@@ -209,7 +217,7 @@ def bridge_config_from_args(args) -> Any:
                         channels=_channels(args), log_period_s=args.log_period,
                         noise=SensorNoise().scaled(args.noise), mag_field=_mag(args),
                         origin=_origin(args.origin) if args.origin else GeoOrigin(),
-                        signing_key=_signing(args), tlog=not args.no_tlog)
+                        signing_key=_signing(args), tlog=not args.no_tlog, spin_s=_spin(args))
 
 
 def hil_main(args) -> int:
@@ -243,7 +251,8 @@ def autopilot_config_from_args(args, sc) -> Any:
     return AutopilotConfig(host=host, port=port, allow_remote=args.allow_remote, controller=name, state=args.state,
                            auto_arm=not args.no_arm, connect_timeout_s=args.connect_timeout,
                            idle_timeout_s=args.idle_timeout, gcs=gcs, gcs_bind=args.gcs_bind,
-                           signing_key=_signing(args), channels=_channels(args), mag_field=_mag(args))
+                           signing_key=_signing(args), channels=_channels(args), mag_field=_mag(args),
+                           spin_s=_spin(args))
 
 
 def autopilot_main(args) -> int:
@@ -269,7 +278,7 @@ def run_mavlink(scenario, *, state: str = "truth", duration_s: float | None = No
                 seed: int | None = None, plots: bool = True, progress: bool | None = None,
                 controller: str | None = None, lockstep: str = "strict", signing_key_file: str | None = None,
                 noise_scale: float = 1.0, gcs: str | None = None, strict_timeout_s: float = 5.0,
-                stream: TextIO | None = None):
+                spin_us: float = 0.0, stream: TextIO | None = None):
     """Run ``scenario`` with our autopilot in a second process over MAVLink (``odrc run --controller mavlink``).
 
     Starts the bridge in this process on a free loopback port (strict lockstep by default),
@@ -313,14 +322,14 @@ def run_mavlink(scenario, *, state: str = "truth", duration_s: float | None = No
     key = load_signing_key(signing_key_file) if signing_key_file else None
     cfg = BridgeConfig(host="127.0.0.1", port=0, lockstep=lockstep, strict_timeout_s=strict_timeout_s,
                        first_actuator_wait_s=strict_timeout_s, connect_timeout_s=60.0,
-                       noise=SensorNoise().scaled(noise_scale), signing_key=key)
+                       noise=SensorNoise().scaled(noise_scale), signing_key=key, spin_s=spin_us * 1e-6)
     child: dict[str, Any] = {}
     log_fh = open(out / "autopilot.log", "w", encoding="utf-8")
 
     def start_autopilot(port: int) -> None:
         cmd = [sys.executable, "-m", "hil", "autopilot", "--scenario", str(sc_path),
                "--connect", f"tcp:127.0.0.1:{port}", "--state", state, "--controller", name,
-               "--gcs", gcs or "none", "--connect-timeout", "60"]
+               "--gcs", gcs or "none", "--connect-timeout", "60", "--spin-us", str(spin_us)]
         if seed is not None:
             cmd += ["--seed", str(seed)]
         if signing_key_file:

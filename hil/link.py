@@ -224,11 +224,16 @@ class MavlinkLink:
         Shared counters (they outlive the link).
     tlog : TlogWriter or None
     send_timeout_s : float
-        Bound of one ``sendall`` (a peer that stops reading cannot block us for longer).
+        Bound of one send (a peer that stops reading cannot block us for longer).
+    spin_s : float
+        Before blocking in ``select``, poll the socket without blocking for up to this long.
+        On a virtual machine a blocked process's CPU may halt, and waking it costs the
+        sender tens of microseconds per packet; a short spin keeps a lockstep ping-pong
+        out of that (measured in ``bench/hil_speed.py``).  0 = never spin.
     """
 
     def __init__(self, sock: socket.socket, mav: mavlink2.MAVLink, stats: LinkStats,
-                 tlog: TlogWriter | None = None, send_timeout_s: float = 2.0) -> None:
+                 tlog: TlogWriter | None = None, send_timeout_s: float = 2.0, spin_s: float = 0.0) -> None:
         self.sock = sock
         self.mav = mav
         self.stats = stats
@@ -236,9 +241,9 @@ class MavlinkLink:
         self.closed = False
         self.received_any = False
         self._send_timeout = float(send_timeout_s)
+        self.spin_s = float(spin_s)
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        sock.setblocking(True)
-        sock.settimeout(self._send_timeout)
+        sock.setblocking(False)
         self.parser = MavParser(mav, stats, tlog)
         try:
             self.peer = "%s:%d" % sock.getpeername()[:2]
@@ -262,8 +267,8 @@ class MavlinkLink:
             raise LinkClosed("link already closed")
         data = b"".join(packets)
         try:
-            self.sock.sendall(data)
-        except (OSError, socket.timeout) as exc:
+            self._sendall(data)
+        except OSError as exc:
             self.close()
             raise LinkClosed(f"send failed: {exc}") from None
         self.stats.messages_sent += len(packets)
@@ -271,6 +276,22 @@ class MavlinkLink:
         if self.tlog is not None:
             for p in packets:
                 self.tlog.write(p)
+
+    def _sendall(self, data: bytes) -> None:
+        """``sendall`` on the non-blocking socket, bounded by ``send_timeout_s``."""
+        view = memoryview(data)
+        deadline = None
+        while view:
+            try:
+                n = self.sock.send(view)
+                view = view[n:]
+            except (BlockingIOError, InterruptedError):
+                now = time.monotonic()
+                if deadline is None:
+                    deadline = now + self._send_timeout
+                if now >= deadline:
+                    raise TimeoutError(f"peer did not read for {self._send_timeout:g} s") from None
+                select.select([], [self.sock], [], deadline - now)
 
     # -- receiving -----------------------------------------------------------------------
     def readable(self, timeout_s: float) -> bool:
@@ -285,11 +306,26 @@ class MavlinkLink:
         """
         if self.closed:
             raise LinkClosed("link already closed")
-        if not self.readable(timeout_s):
-            return []
+        data = None
         try:
-            data = self.sock.recv(RECV_CHUNK)
-        except (OSError, socket.timeout) as exc:
+            if self.spin_s > 0.0 and timeout_s > 0.0:
+                start = time.perf_counter()
+                end = start + min(self.spin_s, timeout_s)
+                recv = self.sock.recv
+                while data is None:
+                    try:
+                        data = recv(RECV_CHUNK)
+                    except BlockingIOError:
+                        if time.perf_counter() >= end:
+                            break
+                timeout_s -= time.perf_counter() - start
+            if data is None:
+                if not self.readable(timeout_s):
+                    return []
+                data = self.sock.recv(RECV_CHUNK)
+        except BlockingIOError:
+            return []
+        except OSError as exc:
             self.close()
             raise LinkClosed(f"receive failed: {exc}") from None
         if not data:

@@ -37,7 +37,7 @@ A different location needs a different :class:`MagneticField` (``--mag-field N,E
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -177,19 +177,40 @@ BARO_BITS = 0x1A00          # abs_pressure (9), pressure_alt (11), temperature (
 DIFF_PRESS_BITS = 0x400
 
 
-@dataclass
 class SensorSample:
-    """One step's synthesised sensors (see the module table)."""
+    """One step's synthesised sensors (see the module table); ``truth`` is computed on demand.
 
-    accel: np.ndarray
-    gyro: np.ndarray
-    mag: np.ndarray
-    abs_pressure_hpa: float
-    pressure_alt_m: float
-    temperature_c: float
-    fields_updated: int
-    gps: dict[str, Any] | None = None
-    truth: dict[str, Any] = field(default_factory=dict)
+    Attributes
+    ----------
+    accel, gyro, mag : tuple of 3 floats (FRD; m/s^2, rad/s, gauss)
+    abs_pressure_hpa, pressure_alt_m, temperature_c : float
+    fields_updated : int (HIL_SENSOR bits)
+    gps : dict or None -- HIL_GPS fields (degE7, mm, cm/s) on GPS steps
+    truth : dict -- ground truth for HIL_STATE_QUATERNION: q (NED<-FRD), rates (FRD), pos/vel
+        (NED), acc_ned, lat/lon (degE7), alt (mm)
+    """
+
+    __slots__ = ("accel", "gyro", "mag", "abs_pressure_hpa", "pressure_alt_m", "temperature_c", "fields_updated",
+                 "gps", "_meas", "_suite", "_truth")
+
+    def __init__(self, accel, gyro, mag, abs_pressure_hpa, pressure_alt_m, temperature_c, fields_updated, gps,
+                 meas=None, suite=None) -> None:
+        self.accel, self.gyro, self.mag = accel, gyro, mag
+        self.abs_pressure_hpa, self.pressure_alt_m, self.temperature_c = abs_pressure_hpa, pressure_alt_m, temperature_c
+        self.fields_updated, self.gps = fields_updated, gps
+        self._meas, self._suite, self._truth = meas, suite, None
+
+    @property
+    def truth(self) -> dict[str, Any]:
+        if self._truth is None:
+            self._truth = self._suite.truth(self._meas)
+        return self._truth
+
+
+#: White-noise samples drawn from the generator at a time (the sequence depends on the seed only).
+_BLOCK = 1024
+#: Columns of one step's noise row: gyro 3, accel 3, mag 3, baro 1, GPS position 3, velocity 3.
+_NCOL = 16
 
 
 class SensorSuite:
@@ -205,7 +226,9 @@ class SensorSuite:
     origin : GeoOrigin
     water : Water
     seed : int or None
-        Seed of the noise generator.
+        Seed of the noise generator.  Each step consumes one row of 16 normals whether or
+        not the slower sensors update, so the noise of a step depends on the seed and the
+        step number only.
     """
 
     def __init__(self, physics_dt_s: float, *, noise: SensorNoise | None = None, rates: SensorRates | None = None,
@@ -220,52 +243,71 @@ class SensorSuite:
         self.mag_div, self.baro_div, self.gps_div = self.rates.divisors(self.dt)
         self._rng = np.random.default_rng(seed)
         n = self.noise
-        self.gyro_bias = self._rng.normal(0.0, 1.0, 3) * n.gyro_bias_std
-        self.accel_bias = self._rng.normal(0.0, 1.0, 3) * n.accel_bias_std
-        self.mag_bias = self._rng.normal(0.0, 1.0, 3) * n.mag_bias_std
-        self._mag = np.zeros(3)
+        self.gyro_bias = tuple((self._rng.normal(0.0, 1.0, 3) * n.gyro_bias_std).tolist())
+        self.accel_bias = tuple((self._rng.normal(0.0, 1.0, 3) * n.accel_bias_std).tolist())
+        self.mag_bias = tuple((self._rng.normal(0.0, 1.0, 3) * n.mag_bias_std).tolist())
+        self._std = np.array([n.gyro_std] * 3 + [n.accel_std] * 3 + [n.mag_std] * 3 + [n.baro_std]
+                             + [n.gps_pos_std] * 3 + [n.gps_vel_std] * 3)
+        self._noiseless = not np.any(self._std)
+        self._block: list = []
+        self._row = _BLOCK
+        self._mag = (0.0, 0.0, 0.0)
         self._baro = (pressure_hpa(0.0, water), 0.0)
 
-    def _white(self, std: float, size: int | None = None):
-        if std == 0.0:
-            return np.zeros(size) if size else 0.0
-        return self._rng.normal(0.0, std, size)
+    def _noise_row(self) -> list:
+        if self._noiseless:
+            return [0.0] * _NCOL
+        if self._row >= _BLOCK:
+            self._block = (self._rng.standard_normal((_BLOCK, _NCOL)) * self._std).tolist()
+            self._row = 0
+        row = self._block[self._row]
+        self._row += 1
+        return row
 
     def sample(self, meas: Any, step: int) -> SensorSample:
         """Sensors at plant step ``step`` (0, 1, ...) from ``meas`` (odrc.plant.Measurement)."""
-        n = self.noise
-        q = quat_nwu_flu_to_ned_frd(meas.quat)
-        gyro = flu_to_frd(meas.gyro) + self.gyro_bias + self._white(n.gyro_std, 3)
-        accel = flu_to_frd(meas.accel) + self.accel_bias + self._white(n.accel_std, 3)
+        w = self._noise_row()
+        gx, gy, gz = meas.gyro.tolist()
+        ax, ay, az = meas.accel.tolist()
+        bg, ba = self.gyro_bias, self.accel_bias
+        # FLU -> FRD: (x, y, z) -> (x, -y, -z)  (hil.frames.flu_to_frd)
+        gyro = (gx + bg[0] + w[0], -gy + bg[1] + w[1], -gz + bg[2] + w[2])
+        accel = (ax + ba[0] + w[3], -ay + ba[1] + w[4], -az + ba[2] + w[5])
         fields = ACCEL_BITS | GYRO_BITS
         if step % self.mag_div == 0:
-            self._mag = mag_body_frd(q, self.mag_field) + self.mag_bias + self._white(n.mag_std, 3)
+            m = mag_body_frd(quat_nwu_flu_to_ned_frd(meas.quat), self.mag_field).tolist()
+            bm = self.mag_bias
+            self._mag = (m[0] + bm[0] + w[6], m[1] + bm[1] + w[7], m[2] + bm[2] + w[8])
             fields |= MAG_BITS
-        depth = -float(meas.pos[2])
         if step % self.baro_div == 0:
-            p = pressure_hpa(depth, self.water) + float(self._white(n.baro_std))
+            depth = -float(meas.pos[2])
+            p = pressure_hpa(depth, self.water) + w[9]
             self._baro = (p, -depth_from_pressure_m(p, self.water))
             fields |= BARO_BITS
-        pos = nwu_to_ned(meas.pos)
-        vel = nwu_to_ned(meas.linvel)
         gps = None
         if step % self.gps_div == 0:
-            pn = pos + self._white(n.gps_pos_std, 3)
-            vn = vel + self._white(n.gps_vel_std, 3)
-            lat, lon, alt = self.origin.geodetic(*pn)
+            px, py, pz = meas.pos.tolist()
+            vx, vy, vz = meas.linvel.tolist()
+            # NWU -> NED (hil.frames.nwu_to_ned)
+            pn, pe, pd = px + w[10], -py + w[11], -pz + w[12]
+            vn, ve, vd = vx + w[13], -vy + w[14], -vz + w[15]
+            lat, lon, alt = self.origin.geodetic(pn, pe, pd)
             gps = {"lat": int(round(lat * 1e7)), "lon": int(round(lon * 1e7)), "alt": int(round(alt * 1e3)),
-                   "vn": _int16(vn[0] * 100), "ve": _int16(vn[1] * 100), "vd": _int16(vn[2] * 100),
-                   "vel": min(65534, int(round(math.hypot(vn[0], vn[1]) * 100))),
-                   "cog": int(round(math.degrees(math.atan2(vn[1], vn[0])) * 100)) % 36000}
+                   "vn": _int16(vn * 100), "ve": _int16(ve * 100), "vd": _int16(vd * 100),
+                   "vel": min(65534, int(round(math.hypot(vn, ve) * 100))),
+                   "cog": int(round(math.degrees(math.atan2(ve, vn)) * 100)) % 36000}
+        return SensorSample(accel, gyro, self._mag, self._baro[0], self._baro[1], self.water.temperature_c,
+                            fields, gps, meas, self)
+
+    def truth(self, meas: Any) -> dict[str, Any]:
+        """Ground truth of ``meas`` in NED / FRD (for HIL_STATE_QUATERNION)."""
+        q = quat_nwu_flu_to_ned_frd(meas.quat)
+        pos = nwu_to_ned(meas.pos)
+        vel = nwu_to_ned(meas.linvel)
+        acc_ned = quat_to_dcm(q) @ flu_to_frd(meas.accel) + np.array([0.0, 0.0, self.water.g_m_s2])
         lat, lon, alt = self.origin.geodetic(*pos)
-        f_true = flu_to_frd(meas.accel)
-        acc_ned = quat_to_dcm(q) @ f_true + np.array([0.0, 0.0, self.water.g_m_s2])
-        truth = {"q": q, "rates": np.array([meas.p, meas.q, meas.r]), "pos": pos, "vel": vel, "acc_ned": acc_ned,
-                 "lat": int(round(lat * 1e7)), "lon": int(round(lon * 1e7)), "alt": int(round(alt * 1e3)),
-                 "vel_body": np.array([meas.u_abs, meas.v_abs, meas.w_abs])}
-        return SensorSample(accel=accel, gyro=gyro, mag=self._mag.copy(), abs_pressure_hpa=self._baro[0],
-                            pressure_alt_m=self._baro[1], temperature_c=self.water.temperature_c,
-                            fields_updated=fields, gps=gps, truth=truth)
+        return {"q": q, "rates": np.array([meas.p, meas.q, meas.r]), "pos": pos, "vel": vel, "acc_ned": acc_ned,
+                "lat": int(round(lat * 1e7)), "lon": int(round(lon * 1e7)), "alt": int(round(alt * 1e3))}
 
 
 def _int16(x: float) -> int:

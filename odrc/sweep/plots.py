@@ -100,8 +100,7 @@ def per_seed_by_hs(diffs: dict[tuple, float], hs: list[float]) -> tuple[list[int
 
 
 def _heat(ax, plt, data, hs, wd, cmap, vmin, vmax, annotate):
-    cm = plt.get_cmap(cmap).copy()
-    cm.set_bad("0.8")
+    cm = plt.get_cmap(cmap).with_extremes(bad="0.8")
     im = ax.imshow(np.ma.masked_invalid(data), origin="lower", aspect="auto", cmap=cm, vmin=vmin, vmax=vmax,
                    interpolation="nearest")
     ax.set_xticks(range(len(wd)), [f"{w:g}" for w in wd], fontsize=7, rotation=90 if len(wd) > 12 else 0)

@@ -581,7 +581,7 @@ def run_bridge(sc, config: BridgeConfig, *, duration_s: float | None = None, out
                 if config.wait_for_peer and not bridge.wait_for_client():
                     raise ConfigError(f"no simulator client connected to tcp:{config.host}:{bridge.port} within "
                                       f"{config.connect_timeout_s:g} s")
-                wall0 = time.monotonic()
+                wall0 = meter.start = meter.last = time.monotonic()
                 bridge.run(plant, rec, duration_s=duration, reference=reference, sign=sign, log_every=log_every,
                            sensors=sensors, progress=meter.update)
         except (KeyboardInterrupt, Terminated) as exc:

@@ -20,8 +20,9 @@ GPS vel.    cm/s NED  V_NED + n_vel (over ground)
 b are constant biases drawn once from N(0, bias_std) at construction, n white noise
 N(0, std) drawn at each sample; one ``numpy.random.default_rng(seed)`` in a fixed order, so
 a run is repeatable from its seed.  Rates: the IMU every physics step, the magnetometer,
-barometer and GPS every ``round(1 / (rate dt))`` steps (100, 50 and 5 Hz by default, those
-of PX4-SITL_gazebo-classic), each flagged in ``fields_updated`` only on the steps it updated.
+barometer and GPS at 100, 50 and 5 Hz by default (those of PX4-SITL_gazebo-classic), each
+on the first step at or after each multiple of its period (:func:`due_steps`) and flagged in
+``fields_updated`` only on the steps it updated.
 
 Magnetic field model.  :data:`EARTH_FIELD` is the World Magnetic Model WMM2025 (NOAA NCEI /
 BGS, main field, coefficients ``WMM_2025.COF``) evaluated at the default origin, 36.80 N,
@@ -159,13 +160,23 @@ class SensorRates:
     baro_hz: float = 50.0
     gps_hz: float = 5.0
 
-    def divisors(self, dt: float) -> tuple[int, int, int]:
-        """Steps between updates of mag, baro and GPS for a physics step ``dt`` (s), each >= 1."""
-        out = []
-        for k in ("mag_hz", "baro_hz", "gps_hz"):
-            hz = check_range(f"rates.{k}", getattr(self, k), 0.0, 1e4, low_open=True)
-            out.append(max(1, int(round(1.0 / (hz * dt)))))
-        return tuple(out)  # type: ignore[return-value]
+    def periods_s(self) -> tuple[float, float, float]:
+        """Update periods (s) of mag, baro and GPS."""
+        return tuple(1.0 / check_range(f"rates.{k}", getattr(self, k), 0.0, 1e4, low_open=True)
+                     for k in ("mag_hz", "baro_hz", "gps_hz"))  # type: ignore[return-value]
+
+
+def due_steps(step: int, dt_s: float, period_s: float) -> bool:
+    """Whether a sensor of update period ``period_s`` samples at physics step ``step``.
+
+    It samples at the first step at or after each multiple of its period, as Gazebo's
+    sensor plugins do (``t - t_last >= period``), so the average rate is exact even when the
+    period is not a whole number of steps (100 Hz at 250 Hz steps: 3, 2, 3, 2, ... steps).
+    """
+    if period_s <= dt_s:
+        return True
+    eps = 1e-9
+    return step == 0 or math.floor(step * dt_s / period_s + eps) > math.floor((step - 1) * dt_s / period_s + eps)
 
 
 #: HIL_SENSOR.fields_updated groups (PX4 SimulatorMavlink.hpp SensorSource): PX4 takes a
@@ -219,7 +230,7 @@ class SensorSuite:
     Parameters
     ----------
     physics_dt_s : float
-        Plant step (s); sets the sample divisors.
+        Plant step (s); with the rates, sets the steps the slower sensors sample on (:func:`due_steps`).
     noise : SensorNoise
     rates : SensorRates
     mag_field : MagneticField
@@ -240,7 +251,7 @@ class SensorSuite:
         self.mag_field = mag_field
         self.origin = GeoOrigin() if origin is None else origin
         self.water = water
-        self.mag_div, self.baro_div, self.gps_div = self.rates.divisors(self.dt)
+        self.mag_period, self.baro_period, self.gps_period = self.rates.periods_s()
         self._rng = np.random.default_rng(seed)
         n = self.noise
         self.gyro_bias = tuple((self._rng.normal(0.0, 1.0, 3) * n.gyro_bias_std).tolist())
@@ -274,18 +285,18 @@ class SensorSuite:
         gyro = (gx + bg[0] + w[0], -gy + bg[1] + w[1], -gz + bg[2] + w[2])
         accel = (ax + ba[0] + w[3], -ay + ba[1] + w[4], -az + ba[2] + w[5])
         fields = ACCEL_BITS | GYRO_BITS
-        if step % self.mag_div == 0:
+        if due_steps(step, self.dt, self.mag_period):
             m = mag_body_frd(quat_nwu_flu_to_ned_frd(meas.quat), self.mag_field).tolist()
             bm = self.mag_bias
             self._mag = (m[0] + bm[0] + w[6], m[1] + bm[1] + w[7], m[2] + bm[2] + w[8])
             fields |= MAG_BITS
-        if step % self.baro_div == 0:
+        if due_steps(step, self.dt, self.baro_period):
             depth = -float(meas.pos[2])
             p = pressure_hpa(depth, self.water) + w[9]
             self._baro = (p, -depth_from_pressure_m(p, self.water))
             fields |= BARO_BITS
         gps = None
-        if step % self.gps_div == 0:
+        if due_steps(step, self.dt, self.gps_period):
             px, py, pz = meas.pos.tolist()
             vx, vy, vz = meas.linvel.tolist()
             # NWU -> NED (hil.frames.nwu_to_ned)

@@ -1,0 +1,271 @@
+"""Frames, sensor synthesis, protocol helpers, estimator: properties against independent references."""
+
+import math
+import os
+import struct
+
+import numpy as np
+import pytest
+
+from hil import frames, protocol as P
+from hil.estimator import HeadingSwayEstimator
+from hil.link import TlogWriter, is_loopback, load_signing_key, parse_endpoint
+from hil.sensors import (BARO_BITS, EARTH_FIELD, MAG_BITS, MJCF_FIELD, SensorNoise, SensorSuite, due_steps,
+                         mag_body_frd, pressure_hpa)
+from odrc.errors import ConfigError
+
+RNG = np.random.default_rng(3)
+
+
+def _rand_quat():
+    q = RNG.normal(size=4)
+    return q / np.linalg.norm(q)
+
+
+# -- frames ------------------------------------------------------------------------------------
+def test_conversions_are_involutions():
+    v = RNG.normal(size=3)
+    np.testing.assert_array_equal(frames.flu_to_frd(frames.flu_to_frd(v)), v)
+    np.testing.assert_array_equal(frames.nwu_to_ned(frames.nwu_to_ned(v)), v)
+
+
+@pytest.mark.parametrize("i", range(5))
+def test_quaternion_conversion_rotates_like_the_vector_conversions(i):
+    """R_NED<-FRD(q') v_FRD == nwu_to_ned(R_NWU<-FLU(q) flu_to_frd(v_FRD)) for any attitude."""
+    q = _rand_quat()
+    v = RNG.normal(size=3)
+    lhs = frames.quat_to_dcm(frames.quat_nwu_flu_to_ned_frd(q)) @ v
+    rhs = frames.nwu_to_ned(frames.quat_to_dcm(q) @ frames.flu_to_frd(v))
+    np.testing.assert_allclose(lhs, rhs, atol=1e-12)
+
+
+def test_mujoco_yaw_is_minus_the_ned_heading():
+    a = 0.7
+    q = [math.cos(a / 2), 0.0, 0.0, math.sin(a / 2)]          # yaw a about +z (up) in NWU
+    assert frames.quat_to_euler(frames.quat_nwu_flu_to_ned_frd(q))[2] == pytest.approx(-a)
+
+
+def test_euler_round_trip():
+    for _ in range(10):
+        rpy = (RNG.uniform(-3, 3), RNG.uniform(-1.5, 1.5), RNG.uniform(-3, 3))
+        np.testing.assert_allclose(frames.quat_to_euler(frames.euler_to_quat(*rpy)), rpy, atol=1e-12)
+
+
+def test_geodetic_offsets():
+    o = frames.GeoOrigin()
+    lat, lon, alt = o.geodetic(0.0, 0.0, 5.0)
+    assert (lat, lon, alt) == (o.lat_deg, o.lon_deg, -5.0)
+    lat, lon, _ = o.geodetic(1000.0, 1000.0, 0.0)
+    # independent: the haversine distance on a sphere of the local mean radius
+    m_r, n_r = o.radii_m()
+    r = math.sqrt(m_r * n_r)
+    p1, p2 = math.radians(o.lat_deg), math.radians(lat)
+    dl = math.radians(lon - o.lon_deg)
+    h = math.sin((p2 - p1) / 2) ** 2 + math.cos(p1) * math.cos(p2) * math.sin(dl / 2) ** 2
+    assert 2 * r * math.asin(math.sqrt(h)) == pytest.approx(math.hypot(1000, 1000), rel=2e-3)
+
+
+# -- sensors against the plant's own MuJoCo sensors ------------------------------------------
+@pytest.fixture(scope="module")
+def turning_plant():
+    """The calm hull after 20 s of 10 deg rudder: turning, heading far from zero."""
+    from odrc.build import build_plant_config
+    from odrc.plant import Plant
+    from odrc.scenario import load_scenario
+
+    cfg = build_plant_config(load_scenario("calm"))
+    with Plant(cfg) as plant:
+        plant.step(math.radians(10), n_steps=5000)
+        meas = [plant.measurement()]
+        for _ in range(30):
+            plant.step(math.radians(10))
+            meas.append(plant.measurement())
+    return cfg, meas
+
+
+def test_mag_equals_mujocos_magnetometer_for_the_mjcf_field(turning_plant):
+    cfg, meas = turning_plant
+    suite = SensorSuite(cfg.physics_dt_s, noise=SensorNoise.none(), mag_field=MJCF_FIELD)
+    m = meas[0]
+    assert abs(m.psi) > 0.5
+    s = suite.sample(m, 0)
+    # MuJoCo's <magnetometer> (tesla, FLU) with option magnetic = the MJCF field; 1 T = 1e4 gauss
+    np.testing.assert_allclose(s.mag, frames.flu_to_frd(m.mag) * 1e4, atol=1e-9)
+
+
+def test_imu_and_truth_against_the_plant_state(turning_plant):
+    cfg, meas = turning_plant
+    suite = SensorSuite(cfg.physics_dt_s, noise=SensorNoise.none())
+    for k, m in enumerate(meas):
+        s = suite.sample(m, k)
+        assert s.gyro[2] == pytest.approx(m.r, abs=1e-12)                # FRD yaw rate = the plant's r
+        assert s.accel[2] == pytest.approx(-9.81, abs=1e-3)               # specific force, level hull
+        assert s.accel[1] == pytest.approx(m.v_dot + m.u_abs * m.r, abs=1e-6)   # lateral: v' + u r
+        tr = s.truth
+        assert frames.quat_to_euler(tr["q"])[2] == pytest.approx(m.psi, abs=1e-12)
+        np.testing.assert_allclose(tr["pos"], [m.x, m.y, m.z], atol=1e-12)
+        assert s.abs_pressure_hpa == pytest.approx(pressure_hpa(m.z))
+
+
+def test_pressure_and_field_model():
+    assert pressure_hpa(0.0) == 1013.25
+    assert pressure_hpa(10.0) == pytest.approx(1013.25 + 1025 * 9.81 * 10 / 100)
+    assert math.degrees(EARTH_FIELD.declination_rad) == pytest.approx(12.62, abs=0.01)
+    assert math.degrees(EARTH_FIELD.inclination_rad) == pytest.approx(60.36, abs=0.01)
+    assert np.linalg.norm(EARTH_FIELD.ned_gauss) == pytest.approx(0.46942, abs=1e-5)
+    # level, heading north: the body sees the NED field itself
+    np.testing.assert_allclose(mag_body_frd([1, 0, 0, 0], EARTH_FIELD), EARTH_FIELD.ned_gauss)
+
+
+def test_update_rates_and_field_bits(turning_plant):
+    cfg, meas = turning_plant
+    assert sum(due_steps(k, 0.004, 0.01) for k in range(2500)) == 1000
+    assert sum(due_steps(k, 0.004, 0.02) for k in range(2500)) == 500
+    assert sum(due_steps(k, 0.004, 0.2) for k in range(2500)) == 50
+    suite = SensorSuite(cfg.physics_dt_s, noise=SensorNoise.none())
+    bits = [suite.sample(meas[0], k).fields_updated for k in range(10)]
+    assert all(b & 0x3F == 0x3F for b in bits)                           # accel + gyro every step
+    assert [k for k, b in enumerate(bits) if b & MAG_BITS == MAG_BITS] == [0, 3, 5, 8]
+    assert [k for k, b in enumerate(bits) if b & BARO_BITS == BARO_BITS] == [0, 5]
+    assert all(b & 0x400 == 0 for b in bits)                             # no airspeed (diff pressure)
+
+
+def test_noise_is_seeded_and_has_the_stated_spread(turning_plant):
+    cfg, meas = turning_plant
+    m = meas[0]
+    a = [SensorSuite(cfg.physics_dt_s, seed=5).sample(m, k).gyro for k in range(3)]
+    b = [SensorSuite(cfg.physics_dt_s, seed=5).sample(m, k).gyro for k in range(3)]
+    c = [SensorSuite(cfg.physics_dt_s, seed=6).sample(m, k).gyro for k in range(3)]
+    assert a == b and a != c
+    suite = SensorSuite(cfg.physics_dt_s, seed=1, noise=SensorNoise(gyro_bias_std=0.0))
+    g = np.array([suite.sample(m, k).gyro for k in range(4000)]) - frames.flu_to_frd(m.gyro)
+    assert np.std(g, axis=0) == pytest.approx([1e-3] * 3, rel=0.05)
+    assert np.abs(np.mean(g, axis=0)).max() < 1e-4
+
+
+# -- protocol ------------------------------------------------------------------------------------
+class _Act:
+    def __init__(self, steer, thr=0.0, mode=129, flags=1, t=5):
+        self.controls = [steer, thr] + [0.0] * 14
+        self.mode, self.flags, self.time_usec = mode, flags, t
+
+
+@pytest.mark.parametrize("steer,fault", [(math.nan, "nonfinite_actuator"), (math.inf, "nonfinite_actuator"),
+                                         (-math.inf, "nonfinite_actuator"), (1.01, "out_of_range_actuator"),
+                                         (-3.0, "out_of_range_actuator")])
+def test_bad_actuator_values_are_refused(steer, fault):
+    assert P.validate_actuators(_Act(steer), P.ChannelMap()) == (None, fault)
+
+
+def test_actuator_decoding():
+    ch = P.ChannelMap()
+    cmd, f = P.validate_actuators(_Act(0.25, 0.5), ch)
+    assert f is None and (cmd.steering, cmd.throttle, cmd.armed, cmd.lockstep) == (0.25, 0.5, True, True)
+    cmd, _ = P.validate_actuators(_Act(0.25, 0.5, mode=1), ch)                     # disarmed -> neutral
+    assert (cmd.steering, cmd.armed) == (0.0, False)
+    cmd, _ = P.validate_actuators(_Act(1.00005), ch)                                 # rounding: clipped
+    assert cmd.steering == 1.0
+    cmd, _ = P.validate_actuators(_Act(0.25), P.ChannelMap(steering_reversed=True))
+    assert cmd.steering == -0.25
+    cmd, f = P.validate_actuators(_Act(0.1, math.nan), P.ChannelMap(throttle=-1))   # unmapped NaN ignored
+    assert f is None
+    with pytest.raises(ConfigError):
+        P.ChannelMap(steering=16)
+    with pytest.raises(ConfigError):
+        P.ChannelMap(steering=1, throttle=1)
+
+
+def test_physics_step_in_microseconds():
+    assert P.physics_dt_us(0.004) == 4000 and P.physics_dt_us(0.0025) == 2500
+    with pytest.raises(ConfigError, match="microseconds"):
+        P.physics_dt_us(1.5e-6 + 1e-4 / 3)
+
+
+def test_steering_sign_matches_the_plant_response():
+    """Positive steering must increase the heading: check the sign against MuJoCo itself."""
+    from odrc.build import build_plant_config, build_model
+    from odrc.plant import Plant
+    from odrc.scenario import load_scenario
+
+    for name, expected in (("paper", 1), ("calm", -1)):
+        sc = load_scenario(name)
+        sign = P.steering_sign(build_model(sc))
+        assert sign == expected
+        cfg = build_plant_config(sc)
+        psi = []
+        for steering in (0.0, 0.1):          # same waves and initial state; only the rudder differs
+            with Plant(cfg) as plant:
+                plant.step(sign * steering * cfg.rudder_limit_rad, n_steps=2500)
+                psi.append(plant.measurement().psi_unwrapped)
+        assert psi[1] - psi[0] > 0.02, (name, psi)
+
+
+# -- link ------------------------------------------------------------------------------------------
+def test_tlog_is_readable_by_mavutil(tmp_path):
+    from pymavlink import mavutil
+    from pymavlink.dialects.v20 import common as m2
+
+    mav = m2.MAVLink(None, 1, 200)
+    key = os.urandom(32)
+    smav = m2.MAVLink(None, 1, 200)
+    smav.signing.secret_key, smav.signing.sign_outgoing, smav.signing.timestamp = key, True, 1
+    w = TlogWriter(tmp_path / "x.tlog")
+    w.write(mav.heartbeat_encode(0, 12, 0, 0, 0).pack(mav))
+    w.write(smav.hil_sensor_encode(1000, *([0.0] * 13), 0x1FFF, 0).pack(smav))
+    w.close()
+    raw = (tmp_path / "x.tlog").read_bytes()
+    t0 = struct.unpack(">Q", raw[:8])[0]
+    assert t0 & 3 == 0 and abs(t0 / 1e6 - __import__("time").time()) < 60
+    conn = mavutil.mavlink_connection(str(tmp_path / "x.tlog"), dialect="common")
+    assert [conn.recv_msg().get_type(), conn.recv_msg().get_type()] == ["HEARTBEAT", "HIL_SENSOR"]
+
+
+def test_signing_key_files(tmp_path):
+    k = os.urandom(32)
+    (tmp_path / "hex").write_text(k.hex() + "\n")
+    (tmp_path / "pass").write_text("correct horse battery staple\n")
+    (tmp_path / "empty").write_text("  \n")
+    assert load_signing_key(tmp_path / "hex") == k
+    import hashlib
+
+    assert load_signing_key(tmp_path / "pass") == hashlib.sha256(b"correct horse battery staple").digest()
+    with pytest.raises(ConfigError, match="empty"):
+        load_signing_key(tmp_path / "empty")
+    with pytest.raises(ConfigError, match="cannot read"):
+        load_signing_key(tmp_path / "missing")
+
+
+def test_endpoints():
+    assert parse_endpoint("tcp:127.0.0.1:4561", "tcp", "127.0.0.1", 4560, "--listen") == ("tcp", "127.0.0.1", 4561)
+    assert parse_endpoint("4562", "tcp", "127.0.0.1", 4560, "--listen") == ("tcp", "127.0.0.1", 4562)
+    with pytest.raises(ConfigError, match="--listen"):
+        parse_endpoint("tcp:host:port:x", "tcp", "127.0.0.1", 4560, "--listen")
+    assert is_loopback("127.0.0.1") and is_loopback("::1") and is_loopback("localhost")
+    assert not is_loopback("0.0.0.0") and not is_loopback("192.168.1.2")
+
+
+# -- estimator -----------------------------------------------------------------------------------
+def test_heading_filter_converges_and_removes_gyro_bias():
+    psi_true, bias = 2.0, 2e-3
+    est = HeadingSwayEstimator(EARTH_FIELD, speed_m_s=2.0)
+    q = frames.euler_to_quat(0.0, 0.0, psi_true)
+    mag = mag_body_frd(q, EARTH_FIELD)
+    for k in range(250 * 120):
+        t = k * 0.004
+        est.update_imu(t, (0.0, 0.0, bias), (0.0, 0.0, -9.81), mag if k % 3 == 0 else None)
+        if k % 50 == 0:
+            est.update_gps(2.0 * math.cos(psi_true), 2.0 * math.sin(psi_true), 0.2)
+    assert est.psi == pytest.approx(psi_true, abs=1e-3)
+    assert est.bias == pytest.approx(bias, rel=0.05)
+    assert est.r == pytest.approx(0.0, abs=1e-4) and abs(est.v) < 1e-3 and est.u == pytest.approx(2.0)
+
+
+def test_heading_filter_tilt_compensation():
+    """Rolled and pitched by 5 deg: the magnetic heading is still the true heading."""
+    est = HeadingSwayEstimator(EARTH_FIELD)
+    roll, pitch, psi = math.radians(5), math.radians(-5), -2.5
+    q = frames.euler_to_quat(roll, pitch, psi)
+    g_body = frames.quat_to_dcm(q).T @ np.array([0, 0, 9.81])
+    est.update_imu(0.0, (0, 0, 0), -g_body, mag_body_frd(q, EARTH_FIELD))
+    assert (est.roll, est.pitch) == (pytest.approx(roll), pytest.approx(pitch))
+    assert est.psi == pytest.approx(psi, abs=1e-9)

@@ -182,6 +182,50 @@ class Pacer:
         return max(0.0, w0 + (sim_t - s0) / self.speed - now)
 
 
+class StopRequest:
+    """SIGINT / SIGTERM turned into a flag that the bridge checks between steps.
+
+    Raising from the signal handler (as Ctrl-C normally does) could interrupt a log row
+    half-written; the bridge instead finishes the step it is in and then stops, so the log
+    ends on a complete row and the tlog on a complete packet.  Every wait is bounded, so the
+    stop comes within one lockstep timeout.  Outside the main thread it does nothing.
+    """
+
+    def __init__(self) -> None:
+        self.reason: str | None = None
+        self._previous: dict = {}
+
+    def __enter__(self) -> "StopRequest":
+        import signal
+        import threading
+
+        if threading.current_thread() is not threading.main_thread():
+            return self
+
+        def handler(signum, frame):
+            self.reason = "Ctrl-C" if signum == signal.SIGINT else f"signal {signum}"
+
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self._previous[sig] = signal.signal(sig, handler)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        import signal
+
+        for sig, prev in self._previous.items():
+            signal.signal(sig, prev)
+        self._previous.clear()
+
+    def check(self) -> None:
+        """Raise :class:`Stopped` if a stop was asked for."""
+        if self.reason is not None:
+            raise Stopped(self.reason)
+
+
+class Stopped(Exception):
+    """The run was stopped by SIGINT or SIGTERM (see :class:`StopRequest`)."""
+
+
 class HilBridge:
     """Serves a plant over PX4's simulator protocol; see the module docstring.
 
@@ -212,6 +256,8 @@ class HilBridge:
         self.in_failsafe = False
         self.round_trips = 0
         self.lockstep_wall_s = 0.0
+        self._dt_us = 4000                    # set from the plant by run()
+        self.stop = StopRequest()
 
     # -- sockets ---------------------------------------------------------------------------
     def open(self, out_dir: str | Path | None = None) -> int:
@@ -277,6 +323,7 @@ class HilBridge:
         self._say(f"waiting for a simulator client on tcp:{self.cfg.host}:{self.port}")
         deadline = None if self.cfg.connect_timeout_s is None else time.monotonic() + self.cfg.connect_timeout_s
         while True:
+            self.stop.check()
             wait = 0.2 if deadline is None else min(0.2, deadline - time.monotonic())
             if wait <= 0:
                 return False
@@ -441,28 +488,25 @@ class HilBridge:
         out.append(P.hil_sensor(mav, t_usec, sample))
         return out
 
-    @property
-    def _dt_us(self) -> int:
-        return getattr(self, "_dt_us_value", 4000)
-
     def run(self, plant, recorder, *, duration_s: float, reference: Callable[[float], float], sign: int,
             log_every: int, sensors: SensorSuite, progress: Callable[[float], None] | None = None) -> dict:
         """Run the plant for ``duration_s`` under the protocol; returns the run statistics.
 
-        Exceptions (KeyboardInterrupt, SimulationError, ...) propagate after the current row
-        is logged; the caller closes the recorder.
+        :class:`Stopped` (SIGINT / SIGTERM, between two steps), SimulationError and other
+        exceptions propagate; the caller closes the recorder.
         """
         from odrc.runner import check_state
 
         dt = plant.dt
         dt_us = P.physics_dt_us(dt)
-        self._dt_us_value = dt_us
+        self._dt_us = dt_us
         n_steps = int(round(duration_s / dt))
         limit = plant.config.rudder_limit_rad
         pacer = Pacer(self.cfg.speed_factor)
         psi_i_own, prev = 0.0, None
         self.wall_start = time.monotonic()
         for k in range(n_steps + 1):
+            self.stop.check()
             self._accept_pending(0.0)
             t_usec = P.TIME_OFFSET_US + k * dt_us
             meas = plant.measurement()
@@ -543,8 +587,7 @@ def run_bridge(sc, config: BridgeConfig, *, duration_s: float | None = None, out
     from odrc.controllers.reference import HeadingReference
     from odrc.plant import Plant
     from odrc.recorder import RunRecorder
-    from odrc.runner import (Progress, RunResult, Terminated, default_out_dir, heading_reference,
-                             sigterm_as_exception)
+    from odrc.runner import Progress, RunResult, Terminated, default_out_dir, heading_reference
 
     stream = stream if stream is not None else sys.stderr
     duration = sc.sections["run"]["duration_s"] if duration_s is None else float(duration_s)
@@ -573,7 +616,7 @@ def run_bridge(sc, config: BridgeConfig, *, duration_s: float | None = None, out
         meter = Progress(duration, stream, progress)
         wall0 = time.monotonic()
         try:
-            with sigterm_as_exception():
+            with bridge.stop:
                 bridge.open(out)
                 if on_open is not None:
                     on_open(bridge.port)
@@ -584,7 +627,7 @@ def run_bridge(sc, config: BridgeConfig, *, duration_s: float | None = None, out
                 wall0 = meter.start = meter.last = time.monotonic()
                 bridge.run(plant, rec, duration_s=duration, reference=reference, sign=sign, log_every=log_every,
                            sensors=sensors, progress=meter.update)
-        except (KeyboardInterrupt, Terminated) as exc:
+        except (Stopped, KeyboardInterrupt, Terminated) as exc:
             status, message = "interrupted", f"stopped by {'Ctrl-C' if isinstance(exc, KeyboardInterrupt) else exc}"
         except SimulationError as exc:
             status, message = "diverged", str(exc)

@@ -36,7 +36,6 @@ import platform
 import tempfile
 import time
 import traceback
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Sequence
@@ -180,12 +179,12 @@ def run_cases(cases: Sequence[Case], workers: int | None = None, keep_dir: str |
             if on_result:
                 on_result(results[i])
     else:
+        from concurrent.futures import as_completed
+
         from .sweep.local import process_pool
 
         with process_pool(workers) as pool:
             futures = {pool.submit(_run_case_kept, (case, keep)): i for i, case in enumerate(cases)}
-            from concurrent.futures import as_completed
-
             for fut in as_completed(futures):
                 results[futures[fut]] = fut.result()
                 if on_result:

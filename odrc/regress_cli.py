@@ -106,6 +106,8 @@ def _regress(args: argparse.Namespace) -> int:
         print(f"  [{done[0]:>3}/{len(cases)}] {res.case.label} ({state}, {res.wall_s:.1f} s)", file=sys.stderr)
 
     out = regress.run_regression(cases, base_dir, workers, args.keep, on_result=tick)
+    if args.update:
+        print("compared with the baselines as they were before --update:\n")
     for rep in out.reports:
         print(regress.format_report(rep, args.only_changes))
         print()
@@ -154,7 +156,7 @@ def _sweep(args: argparse.Namespace) -> int:
               + (f", {res.errors} with status error" if res.errors else "") + f"; rows in {res.csv_path}",
               file=sys.stderr)
     if res.status != "completed":
-        print(f"odrc sweep: interrupted; continue with the same command and --resume", file=sys.stderr)
+        print("odrc sweep: interrupted; continue with the same command and --resume", file=sys.stderr)
         return 130
     if not args.no_plots:
         rows = read_rows(args.out)

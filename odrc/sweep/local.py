@@ -2,7 +2,8 @@
 
 Workers are forked from a fork server that has imported odrc, MuJoCo and the controllers
 once, so a worker starts in milliseconds and nothing of the parent's state (threads, open
-files) leaks into it.  Workers ignore SIGINT: Ctrl-C reaches the whole process group, and
+files) leaks into it.  Each worker uses one BLAS thread (as Dask's workers do by default).
+Workers ignore SIGINT: Ctrl-C reaches the whole process group, and
 only the parent decides what to do with it (stop, keep the rows written so far, end the
 workers).
 """
@@ -20,7 +21,19 @@ PRELOAD = ["odrc.runner", "odrc.plant", "odrc.controllers", "odrc.sweep.point", 
 
 
 def _worker_init() -> None:
+    """Ignore SIGINT (the parent handles it) and use one BLAS thread for the worker's life.
+
+    OpenBLAS threads spin for a while after each call: with the default thread count, the
+    design's Riccati and Sylvester solves leave a worker burning about a quarter of a second
+    core (measured by bench/sweep_speed.py), which costs parallel workers their speed-up.
+    The matrices are tiny, one thread is also the fastest.
+    """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - a dependency of odrc; guard partial installs
+        return
+    threadpool_limits(limits=1)
 
 
 def _context():

@@ -28,6 +28,12 @@ HEAT_METRICS: tuple[tuple[str, str, float], ...] = (
 )
 
 
+WAVE_DIR_LABEL = "wave dir. rel. to heading (deg)"
+#: The direction convention, printed under every figure.
+CONVENTION = ("wave direction relative to the heading: 0 = following sea, 90 = waves travelling to starboard, "
+              "180 = head sea; cells average over seeds and currents")
+
+
 def _pyplot():
     import matplotlib
 
@@ -99,19 +105,20 @@ def per_seed_by_hs(diffs: dict[tuple, float], hs: list[float]) -> tuple[list[int
     return seeds, out
 
 
-def _heat(ax, plt, data, hs, wd, cmap, vmin, vmax, annotate):
+def _heat(ax, plt, data, hs, wd, cmap, vmin, vmax, annotate, fmt=None):
     cm = plt.get_cmap(cmap).with_extremes(bad="0.8")
     im = ax.imshow(np.ma.masked_invalid(data), origin="lower", aspect="auto", cmap=cm, vmin=vmin, vmax=vmax,
                    interpolation="nearest")
-    ax.set_xticks(range(len(wd)), [f"{w:g}" for w in wd], fontsize=7, rotation=90 if len(wd) > 12 else 0)
+    ax.set_xticks(range(len(wd)), [f"{w:g}" for w in wd], fontsize=7, rotation=90 if len(wd) > 8 else 0)
     ax.set_yticks(range(len(hs)), [f"{h:g}" for h in hs], fontsize=7)
-    ax.set_xlabel("wave direction rel. to heading (deg; 0 following, 180 head)", fontsize=8)
+    ax.set_xlabel(WAVE_DIR_LABEL, fontsize=8)
     ax.set_ylabel("H1/3 (m)", fontsize=8)
     if annotate and data.size <= 160:
+        fmt = fmt or ("{:.0f}" if data.shape[1] > 8 else "{:.1f}")
         for i in range(data.shape[0]):
             for j in range(data.shape[1]):
                 if np.isfinite(data[i, j]):
-                    ax.text(j, i, f"{data[i, j]:.1f}", ha="center", va="center", fontsize=6)
+                    ax.text(j, i, fmt.format(data[i, j]), ha="center", va="center", fontsize=6)
     return im
 
 
@@ -120,8 +127,8 @@ def heatmaps(rows: Sequence[dict[str, Any]], path: str | Path, title: str = "") 
     plt = _pyplot()
     rows = completed(rows)
     hs, wd, ctrls = axes_of(rows)
-    fig, axes = plt.subplots(len(HEAT_METRICS), len(ctrls), figsize=(3.6 * len(ctrls) + 1, 3.2 * len(HEAT_METRICS)),
-                             squeeze=False)
+    fig, axes = plt.subplots(len(HEAT_METRICS), len(ctrls), figsize=(4.0 * len(ctrls) + 1.2, 3.4 * len(HEAT_METRICS)),
+                             squeeze=False, layout="constrained")
     for i, (metric, label, scale) in enumerate(HEAT_METRICS):
         data = [cell_means(rows, metric, c, hs, wd) * scale for c in ctrls]
         finite = np.concatenate([d[np.isfinite(d)] for d in data]) if data else np.zeros(0)
@@ -130,8 +137,7 @@ def heatmaps(rows: Sequence[dict[str, Any]], path: str | Path, title: str = "") 
             im = _heat(axes[i, j], plt, data[j], hs, wd, "viridis", vmin, vmax, True)
             axes[i, j].set_title(f"{c}: {label}", fontsize=9)
         fig.colorbar(im, ax=list(axes[i, :]), shrink=0.9, label=label)
-    if title:
-        fig.suptitle(title, fontsize=10)
+    fig.suptitle(f"{title}\n{CONVENTION}" if title else CONVENTION, fontsize=9)
     path = Path(path)
     fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
@@ -143,14 +149,14 @@ def difference_plot(rows: Sequence[dict[str, Any]], a: str, b: str, path: str | 
     plt = _pyplot()
     rows = completed(rows)
     hs, wd, _ = axes_of(rows)
-    fig, axes = plt.subplots(len(HEAT_METRICS), 2, figsize=(10, 3.4 * len(HEAT_METRICS)), squeeze=False,
-                             gridspec_kw={"width_ratios": [1.3, 1]})
+    fig, axes = plt.subplots(len(HEAT_METRICS), 2, figsize=(11, 3.6 * len(HEAT_METRICS)), squeeze=False,
+                             gridspec_kw={"width_ratios": [1.3, 1]}, layout="constrained")
     for i, (metric, label, scale) in enumerate(HEAT_METRICS):
         diffs = {k: v * scale for k, v in paired_differences(rows, metric, a, b).items()}
         mean, sem, n = difference_stats(diffs, hs, wd)
         lim = float(np.nanmax(np.abs(mean))) if np.isfinite(mean).any() else 1.0
         ax = axes[i, 0]
-        im = _heat(ax, plt, mean, hs, wd, "RdBu_r", -lim, lim, True)
+        im = _heat(ax, plt, mean, hs, wd, "RdBu_r", -lim, lim, True, "{:.1f}")
         weak = np.isfinite(mean) & ~(np.abs(mean) >= 2 * np.nan_to_num(sem, nan=np.inf))
         yy, xx = np.nonzero(weak)
         ax.plot(xx, yy + 0.32, "k.", ms=2.5)
@@ -170,9 +176,7 @@ def difference_plot(rows: Sequence[dict[str, Any]], a: str, b: str, path: str | 
         ax.set_title(f"{a} - {b}: {label} vs H1/3", fontsize=9)
         ax.legend(fontsize=7)
         ax.grid(alpha=0.3)
-    if title:
-        fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
+    fig.suptitle(f"{title}\n{CONVENTION}" if title else CONVENTION, fontsize=9)
     path = Path(path)
     fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)

@@ -88,6 +88,10 @@ class AutopilotConfig:
         if not is_loopback(self.host) and not self.allow_remote:
             raise ConfigError(f"--connect address {self.host!r} is not a loopback address; pass --allow-remote "
                               "to connect to a simulator on another machine")
+        for name, host in (("--gcs", self.gcs[0] if self.gcs else "127.0.0.1"), ("--gcs-bind", self.gcs_bind)):
+            if not is_loopback(host) and not self.allow_remote:
+                raise ConfigError(f"{name} address {host!r} is not a loopback address; pass --allow-remote "
+                                  "to talk to a ground station on another machine")
 
 
 class SteerableReference:

@@ -269,3 +269,61 @@ def test_heading_filter_tilt_compensation():
     est.update_imu(0.0, (0, 0, 0), -g_body, mag_body_frd(q, EARTH_FIELD))
     assert (est.roll, est.pitch) == (pytest.approx(roll), pytest.approx(pitch))
     assert est.psi == pytest.approx(psi, abs=1e-9)
+
+
+# -- command line ----------------------------------------------------------------------------------
+def _parse(*argv):
+    import argparse
+
+    from hil.cli import add_hil_commands
+
+    p = argparse.ArgumentParser()
+    add_hil_commands(p.add_subparsers(dest="command", required=True))
+    return p.parse_args(list(argv))
+
+
+def test_cli_registers_both_commands_with_handlers():
+    from hil.cli import autopilot_main, bridge_config_from_args, hil_main
+
+    a = _parse("hil", "--listen", "tcp:127.0.0.1:4561", "--lockstep", "strict", "--failsafe", "hold",
+               "--steering-channel", "2", "--noise", "0")
+    assert a.handler is hil_main
+    cfg = bridge_config_from_args(a)
+    assert (cfg.port, cfg.lockstep, cfg.failsafe, cfg.channels.steering) == (4561, "strict", "hold", 2)
+    assert cfg.noise == SensorNoise.none()
+    assert _parse("autopilot", "--state", "estimated").handler is autopilot_main
+
+
+def test_cli_refuses_remote_addresses_without_the_flag():
+    from hil.cli import autopilot_config_from_args, bridge_config_from_args
+    from odrc.scenario import load_scenario
+
+    with pytest.raises(ConfigError, match="--allow-remote"):
+        bridge_config_from_args(_parse("hil", "--listen", "tcp:0.0.0.0:4560"))
+    assert bridge_config_from_args(_parse("hil", "--listen", "tcp:0.0.0.0:4560", "--allow-remote")).host == "0.0.0.0"
+    sc = load_scenario("paper")
+    with pytest.raises(ConfigError, match="--allow-remote"):
+        autopilot_config_from_args(_parse("autopilot", "--connect", "tcp:10.0.0.2:4560"), sc)
+    with pytest.raises(ConfigError, match="--allow-remote"):
+        autopilot_config_from_args(_parse("autopilot", "--gcs", "udp:10.0.0.9:14550"), sc)
+    cfg = autopilot_config_from_args(_parse("autopilot", "--gcs", "none"), sc)
+    assert cfg.gcs is None and cfg.controller == "odrc"
+
+
+def test_python_m_hil_exits_2_with_one_line_on_bad_input():
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "hil", "hil", "--listen", "tcp:0.0.0.0:4560"], capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 2 and r.stderr.strip().count("\n") == 0 and "--allow-remote" in r.stderr
+
+
+def test_scenario_round_trips_through_json(tmp_path):
+    from hil.cli import load_any_scenario, write_scenario_json
+    from odrc.scenario import load_scenario
+
+    for name in ("paper", "heading-steps", "beam-current"):
+        sc = load_scenario(name)
+        back = load_any_scenario(str(write_scenario_json(sc, tmp_path / f"{name}.json")))
+        assert back.sections == sc.sections and back.name == sc.name

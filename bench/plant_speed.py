@@ -1,18 +1,24 @@
 """Real-time factor of the full plant against the same MJCF without the hydrodynamics callback.
 
-Run: ``python bench/plant_speed.py [--seconds 60] [--integrator rk4|euler] [--components 10]``
+Run: ``python bench/plant_speed.py [--seconds 60] [--integrator rk4|euler] [--components 10]
+[--callback both|python|compiled]``
 
 Full plant: coefficient model (signed), 10 wave components with encounter "follow", current
 with Gauss-Markov speed and direction, a rudder command changed every 10 steps (25 Hz
 control), measurement every control step.  Baseline: the same configured MjModel stepped in
 a plain Python loop with the same rudder commands and no callback; gravity is switched off
 there so the uncontrolled hull coasts instead of landing on the seabed (contact would slow the
-baseline and flatter the ratio).  Both in one process, one after the other.
+baseline and flatter the ratio).  All in one process, one after the other, each the fastest
+of ``--repeat`` interleaved runs.  The plant runs with each hydrodynamics callback
+(``PlantConfig.callback``): the Python reference and the compiled one of
+``odrc.plant.fastpath`` (needs numba; its one-off compile is reported separately and is not
+part of the timed runs).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import time
 
@@ -87,19 +93,39 @@ def main() -> None:
     ap.add_argument("--integrator", choices=("rk4", "euler"), default="rk4")
     ap.add_argument("--components", type=int, default=10)
     ap.add_argument("--per-control", type=int, default=10, help="physics steps per control step")
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="runs of each variant; the fastest counts (the machine is shared)")
+    ap.add_argument("--callback", choices=("both", "python", "compiled"), default="both",
+                    help="hydrodynamics callback(s) to time")
     a = ap.parse_args()
     cfg = make_config(a.integrator, a.components)
     steps = int(round(a.seconds / cfg.physics_dt_s))
     print(f"mujoco {mujoco.__version__}, integrator {a.integrator}, dt {cfg.physics_dt_s} s, "
           f"{a.components} wave components (follow), Gauss-Markov current, {steps} steps")
-    sim_b, wall_b = run_bare(cfg, a.seconds, a.per_control)
-    sim_p, wall_p = run_plant(cfg, a.seconds, a.per_control)
-    sim_n, wall_n = run_plant_no_measure(cfg, a.seconds, a.per_control)
-    rtf_b, rtf_p, rtf_n = sim_b / wall_b, sim_p / wall_p, sim_n / wall_n
-    us = lambda wall: 1e6 * wall / steps  # noqa: E731
-    print(f"bare MJCF, no callback  : RTF {rtf_b:8.1f}  ({us(wall_b):6.1f} us/step)")
-    print(f"full plant + measurement: RTF {rtf_p:8.1f}  ({us(wall_p):6.1f} us/step)  ratio {rtf_p / rtf_b:.3f}")
-    print(f"full plant, step only   : RTF {rtf_n:8.1f}  ({us(wall_n):6.1f} us/step)  ratio {rtf_n / rtf_b:.3f}")
+    variants = ["python", "compiled"] if a.callback == "both" else [a.callback]
+    if "compiled" in variants:
+        from odrc.plant import fastpath
+        t0 = time.monotonic()
+        if not fastpath.available():
+            print("compiled callback unavailable (numba missing or not buildable): timing the Python one only")
+            variants = [v for v in variants if v != "compiled"] or ["python"]
+        else:
+            print(f"compiled callback: numba compile {time.monotonic() - t0:.2f} s (once per process)")
+    runs = [("bare MJCF, no callback  ", run_bare, cfg)]
+    for v in variants:
+        c = dataclasses.replace(cfg, callback=v)
+        runs += [(f"{v:8s} full plant + measurement", run_plant, c),
+                 (f"{v:8s} full plant, step only   ", run_plant_no_measure, c)]
+    best = {}
+    for _ in range(max(1, a.repeat)):   # interleaved, so that a load change hits every variant
+        for label, run, c in runs:
+            sim, wall = run(c, a.seconds, a.per_control)
+            best[label] = min(best.get(label, math.inf), wall / sim)
+    spr_b = best[runs[0][0]]
+    for label, _, _ in runs:
+        spr = best[label]
+        ratio = "" if label == runs[0][0] else f"  ratio {spr_b / spr:.3f}"
+        print(f"{label:34s}: RTF {1.0 / spr:8.1f}  ({1e6 * spr * cfg.physics_dt_s:6.1f} us/step){ratio}")
 
 
 if __name__ == "__main__":

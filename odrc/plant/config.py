@@ -21,6 +21,8 @@ Encounter = Literal["none", "fixed", "follow"]
 ENCOUNTERS: tuple[str, ...] = ("none", "fixed", "follow")
 Integrator = Literal["rk4", "euler"]
 INTEGRATORS: tuple[str, ...] = ("rk4", "euler")
+Callback = Literal["auto", "python", "compiled"]
+CALLBACKS: tuple[str, ...] = ("auto", "python", "compiled")
 
 
 def _float_tuple(name: str, values, low=None, high=None, low_open=False) -> tuple[float, ...]:
@@ -136,6 +138,11 @@ class PlantConfig:
         Time constant of the linear heave damping (s).
     net_buoyancy_n : float
         Buoyancy minus weight (N); 0 = neutrally buoyant, < 0 sinks.
+    callback : {"auto", "python", "compiled"}
+        Implementation of the hydrodynamics callback, same physics: "python" = the reference
+        closure of odrc.plant.hydro; "compiled" = odrc.plant.fastpath (numba, several times
+        faster; the plant raises if numba is missing); "auto" = compiled when numba is
+        importable, else python.
     """
 
     model: SwayYawModel
@@ -157,6 +164,7 @@ class PlantConfig:
     roll_pitch_damping_ratio: float = 0.7
     heave_time_constant_s: float = 3.0
     net_buoyancy_n: float = 0.0
+    callback: Callback = "auto"
 
     def __post_init__(self) -> None:
         if not isinstance(self.model, SwayYawModel):
@@ -188,6 +196,8 @@ class PlantConfig:
         set_("roll_pitch_damping_ratio", check_range("roll_pitch_damping_ratio", self.roll_pitch_damping_ratio,
                                                      0.0, 2.0, low_open=True))
         set_("net_buoyancy_n", check_range("net_buoyancy_n", self.net_buoyancy_n, -1e6, 1e6))
+        if self.callback not in CALLBACKS:
+            raise ConfigError(f"callback = {self.callback!r}: expected one of {', '.join(CALLBACKS)}")
 
     @property
     def fixed_encounter_angle_rad(self) -> float:

@@ -48,6 +48,11 @@ the plant advances the phases with the same Butcher tableau (see :class:`Hydrody
 Callbacks are process-global: :func:`installed` installs one, refuses a second (raises
 :class:`PlantBusyError`) and restores the previous callback in ``finally``.  While installed,
 calls for any other MjData are passed to the previous callback unchanged.
+
+This closure is the reference implementation.  ``odrc.plant.fastpath`` compiles the same
+arithmetic with numba into a C callback (``PlantConfig.callback``, default "auto" = compiled
+when numba is importable); a change to the physics here must be made there too
+(tests/test_plant_fastpath.py compares the two step by step).
 """
 
 from __future__ import annotations
@@ -83,11 +88,15 @@ _owner: object | None = None
 
 
 @contextlib.contextmanager
-def installed(callback: Callable, owner: object) -> Iterator[None]:
+def installed(callback: Callable, owner: object, activate: Callable | None = None,
+              deactivate: Callable | None = None) -> Iterator[None]:
     """Install ``callback`` as MuJoCo's control callback for the duration of the block.
 
     Raises :class:`PlantBusyError` if another owner's callback is installed; the previous
-    callback (whatever it was) is restored in ``finally``.
+    callback (whatever it was) is restored in ``finally``.  With ``activate``, the callback
+    installed is ``activate(previous)`` instead, called once ownership is held (the
+    compiled fast path binds its process-global table there); ``deactivate()`` runs after
+    the previous callback is restored.
     """
     global _owner
     with _lock:
@@ -97,12 +106,18 @@ def installed(callback: Callable, owner: object) -> Iterator[None]:
         _owner = owner
     previous = mujoco.get_mjcb_control()
     try:
+        if activate is not None:
+            callback = activate(previous)
         mujoco.set_mjcb_control(callback)
         yield
     finally:
         mujoco.set_mjcb_control(previous)
-        with _lock:
-            _owner = None
+        try:
+            if deactivate is not None:
+                deactivate()
+        finally:
+            with _lock:
+                _owner = None
 
 
 def compile_model(compile_fn: Callable[[], mujoco.MjModel]) -> mujoco.MjModel:
@@ -180,6 +195,18 @@ class Hydrodynamics:
             raise ValueError(f"model: expected nv = 7 (free hull + rudder hinge), got {model.nv}")
         #: the function to install with mujoco.set_mjcb_control
         self.callback = self._make_callback(config, model, data, hull_body, rudder_qpos)
+
+    #: True when the compiled callback (odrc.plant.fastpath) is installed and the plant must
+    #: step with ``run_steps``; always False here
+    compiled_active = False
+
+    def activate(self, previous: Callable | None) -> Callable:
+        """The callback to install, given the one installed before (see :func:`installed`)."""
+        self.previous = previous
+        return self.callback
+
+    def deactivate(self) -> None:
+        """After the previous callback was restored (nothing to do for the Python callback)."""
 
     # -- per step, from the plant -------------------------------------------------------
     def begin_step(self, t_k: float) -> None:

@@ -169,7 +169,12 @@ class Plant:
                         for i in range(m.nsensor)}
         self._current = Current(config.current)
         self._current_varies = config.current.varying
-        self._hydro = Hydrodynamics(config, m, d, self._hull, self._rudder_qpos)
+        hydro_cls = Hydrodynamics
+        if config.callback != "python":
+            from . import fastpath
+            if config.callback == "compiled" or fastpath.available():
+                hydro_cls = fastpath.CompiledHydrodynamics
+        self._hydro = hydro_cls(config, m, d, self._hull, self._rudder_qpos)
         self._hydro.cn, self._hydro.ce = self._current.velocity()
         self._rate = config.rudder_rate_rad_s
         self._limit = config.rudder_limit_rad
@@ -193,8 +198,8 @@ class Plant:
         self._psi_unwrapped = float(c.psi0_rad)
 
     def __enter__(self) -> "Plant":
-        self._hydro.previous = mujoco.get_mjcb_control()
-        self._cm = installed(self._hydro.callback, owner=self)
+        hy = self._hydro
+        self._cm = installed(hy.callback, owner=self, activate=hy.activate, deactivate=hy.deactivate)
         self._cm.__enter__()
         try:
             mujoco.mj_forward(self._model, self._data)
@@ -260,7 +265,9 @@ class Plant:
         follow, stage_b, proj, mj_step = hy.follow, hy.stage_b, hy.proj, mujoco.mj_step
         t_end = d.time + n_steps * h
         psi_last, psi_u = self._psi_last, self._psi_unwrapped
-        for _ in range(int(n_steps)):
+        if hy.compiled_active:  # odrc.plant.fastpath: the same loop around the compiled callback
+            psi_last, psi_u = hy.run_steps(m, d, cmd, int(n_steps), cur, varies, ia, rate, psi_last, psi_u)
+        for _ in range(0 if hy.compiled_active else int(n_steps)):
             u = (cmd - act[ia]) / h
             ctrl[ia] = rate if u > rate else (-rate if u < -rate else u)
             if varies:

@@ -1,1 +1,15 @@
-"""MAVLink hardware-in-the-loop bridge and autopilot for the odrc plant."""
+"""MAVLink hardware-in-the-loop bridge and autopilot for the odrc plant (see hil/README.md).
+
+Modules
+-------
+``hil.bridge``     the bridge: PX4's simulator protocol served over TCP (``odrc hil``)
+``hil.autopilot``  our heading autopilot as a MAVLink client of the bridge (``odrc autopilot``)
+``hil.cli``        ``add_hil_commands(subparsers)``, ``run_mavlink(...)`` (``odrc run --controller mavlink``)
+``hil.protocol``   message construction, actuator validation, steering sign
+``hil.sensors``    sensor synthesis, field model, hydrostatic pressure
+``hil.frames``     NWU/FLU <-> NED/FRD conversions, geodetic position
+``hil.estimator``  heading and sway estimation from sensor messages only
+``hil.gcs``        the autopilot's ground-station link (UDP)
+``hil.link``       the MAVLink link over our own sockets: counters, signing, .tlog
+``hil.testing``    test doubles: a fake PX4, a raw client, a bridge thread
+"""

@@ -17,7 +17,8 @@ What the controller sees (``state``):
 
 * ``truth``: heading and yaw rate from HIL_STATE_QUATERNION; sway relative to the water, the
   plant's measured v_dot and r_dot and the rudder angle from the DEBUG_FLOAT_ARRAY
-  "odrc_truth" (:func:`hil.protocol.odrc_truth`), asked for with SET_MESSAGE_INTERVAL
+  "odrc_truth" (:func:`hil.protocol.odrc_truth`), both asked for with SET_MESSAGE_INTERVAL at
+  the control period (the controller reads them only at the control instants)
   (HIL_STATE_QUATERNION's own velocities are int16 cm/s, too coarse for a sway of a few
   cm/s, and no standard message carries the rest).  The controller then sees what it sees
   in process, rounded to float32.

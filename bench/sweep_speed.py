@@ -1,8 +1,9 @@
 """Sweep throughput: local processes with 1 and 2 workers, and a local Dask cluster of 2 workers.
 
-    python bench/sweep_speed.py [--runs 40] [--duration 30] [--workers 2]
+    python bench/sweep_speed.py [--runs 80] [--duration 60] [--workers 2]
 
-Each backend first runs one short warm-up run per worker (process start, imports), which is
+Each backend first runs one short warm-up run per worker (process start, imports, the
+numba compilation of the plant's fast path where numba is installed), which is
 reported as start-up and kept out of the rates; then the same grid of runs (ODRC and LQR on
 the moderate sea, varied H1/3 and direction), timed from the first submission to the last
 result.  Prints runs per minute, how many cores the runs got (CPU time of the runs / wall
@@ -48,7 +49,11 @@ def measure(backend, specs, warmup, base) -> dict:
     fn = functools.partial(timed_point, base=base)
     t0 = time.monotonic()
     with backend as be:
-        list(be.map_unordered(fn, warmup))
+        client = getattr(be, "client", None)
+        if client is not None:  # Dask may put every warm-up task on one worker: warm each
+            client.run(timed_point, warmup[0], base)
+        else:
+            list(be.map_unordered(fn, warmup))
         t1, s1 = time.monotonic(), busy_cores()
         rows = list(be.map_unordered(fn, specs))
         t2, s2 = time.monotonic(), busy_cores()
@@ -66,8 +71,8 @@ def measure(backend, specs, warmup, base) -> dict:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--runs", type=int, default=40, help="runs per backend (even: ODRC and LQR pairs)")
-    ap.add_argument("--duration", type=float, default=30.0, help="simulated seconds per run")
+    ap.add_argument("--runs", type=int, default=80, help="runs per backend (even: ODRC and LQR pairs)")
+    ap.add_argument("--duration", type=float, default=60.0, help="simulated seconds per run")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--no-dask", action="store_true")
     args = ap.parse_args()

@@ -53,6 +53,7 @@ from pathlib import Path
 from typing import Any, Callable, TextIO
 
 from odrc.errors import ConfigError, SimulationError, check_range
+from odrc.stop import Stopped, StopRequest
 
 from . import protocol as P
 from .frames import GeoOrigin
@@ -180,50 +181,6 @@ class Pacer:
             return 0.0
         w0, s0 = self._anchor
         return max(0.0, w0 + (sim_t - s0) / self.speed - now)
-
-
-class StopRequest:
-    """SIGINT / SIGTERM turned into a flag that the bridge checks between steps.
-
-    Raising from the signal handler (as Ctrl-C normally does) could interrupt a log row
-    half-written; the bridge instead finishes the step it is in and then stops, so the log
-    ends on a complete row and the tlog on a complete packet.  Every wait is bounded, so the
-    stop comes within one lockstep timeout.  Outside the main thread it does nothing.
-    """
-
-    def __init__(self) -> None:
-        self.reason: str | None = None
-        self._previous: dict = {}
-
-    def __enter__(self) -> "StopRequest":
-        import signal
-        import threading
-
-        if threading.current_thread() is not threading.main_thread():
-            return self
-
-        def handler(signum, frame):
-            self.reason = "Ctrl-C" if signum == signal.SIGINT else f"signal {signum}"
-
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            self._previous[sig] = signal.signal(sig, handler)
-        return self
-
-    def __exit__(self, *exc) -> None:
-        import signal
-
-        for sig, prev in self._previous.items():
-            signal.signal(sig, prev)
-        self._previous.clear()
-
-    def check(self) -> None:
-        """Raise :class:`Stopped` if a stop was asked for."""
-        if self.reason is not None:
-            raise Stopped(self.reason)
-
-
-class Stopped(Exception):
-    """The run was stopped by SIGINT or SIGTERM (see :class:`StopRequest`)."""
 
 
 class HilBridge:

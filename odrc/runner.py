@@ -2,7 +2,7 @@
 
 One control period: read the plant's measurement, ask the controller for a rudder command,
 log the row (flushed), step the physics ``control_dt / physics_dt`` times.  The loop stops
-cleanly on Ctrl-C or SIGTERM (status ``interrupted``) and on a numerical blow-up (status
+cleanly on Ctrl-C or SIGTERM, between two complete rows (status ``interrupted``) and on a numerical blow-up (status
 ``diverged``); in every case the log up to that moment, the metrics and the figures are kept.
 """
 
@@ -24,6 +24,7 @@ from .build import build_design, build_plant_config, build_sea, exosystem_state_
 from .errors import ConfigError, SimulationError
 from .recorder import RunRecorder
 from .scenario import Scenario
+from .stop import Stopped, StopRequest
 
 #: A state beyond these bounds is a blow-up: |v| (m/s), |r| (rad/s), depth (m).
 RUNAWAY_SWAY_M_S = 50.0
@@ -47,7 +48,10 @@ class RunResult:
 
 
 class Terminated(Exception):
-    """Raised in the main thread on SIGTERM so that the loop unwinds like on Ctrl-C."""
+    """Raised in the main thread on SIGTERM so that a loop unwinds like on Ctrl-C.
+
+    For loops that must not stop inside a write, use :class:`odrc.stop.StopRequest`.
+    """
 
 
 @contextmanager
@@ -194,8 +198,9 @@ def run_scenario(sc: Scenario, *, controller: str | None = None, duration_s: flo
         wall0 = time.monotonic()
         k = 0
         try:
-            with sigterm_as_exception():
+            with StopRequest() as stop:
                 for k in range(steps_total + 1):
+                    stop.check()  # Ctrl-C / SIGTERM: stop between two complete rows
                     meas = plant.measurement()
                     check_state(meas)
                     psi_ref = reference(meas.t)
@@ -211,7 +216,7 @@ def run_scenario(sc: Scenario, *, controller: str | None = None, duration_s: flo
                         break
                     plant.step(cmd, n_sub)
                     meter.update(plant.time)
-        except (KeyboardInterrupt, Terminated) as exc:
+        except (Stopped, KeyboardInterrupt) as exc:
             status, message = "interrupted", f"stopped by {'Ctrl-C' if isinstance(exc, KeyboardInterrupt) else exc}"
         except SimulationError as exc:
             status, message = "diverged", str(exc)

@@ -1,0 +1,53 @@
+"""SIGINT and SIGTERM as a flag that a runtime loop checks between steps.
+
+Raising from a signal handler (what Ctrl-C does by default) can interrupt a log row half
+written: the row is then counted but not in the file.  A loop that runs inside
+:class:`StopRequest` instead finishes the step it is in, calls :meth:`StopRequest.check`,
+and unwinds through :class:`Stopped` with every row complete.  Used by the runner and the
+MAVLink bridge.  Outside the main thread (where signals cannot be caught) it does nothing.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+
+
+class Stopped(Exception):
+    """The run was stopped by SIGINT or SIGTERM (see :class:`StopRequest`)."""
+
+
+class StopRequest:
+    """Context manager: while active, SIGINT and SIGTERM only set :attr:`reason`.
+
+    The previous handlers are restored on exit.
+    """
+
+    def __init__(self) -> None:
+        self.reason: str | None = None
+        self._previous: dict = {}
+
+    def __enter__(self) -> "StopRequest":
+        if threading.current_thread() is not threading.main_thread():
+            return self
+
+        def handler(signum, frame):
+            self.reason = "Ctrl-C" if signum == signal.SIGINT else f"signal {signum}"
+
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self._previous[sig] = signal.signal(sig, handler)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for sig, prev in self._previous.items():
+            signal.signal(sig, prev)
+        self._previous.clear()
+
+    @property
+    def requested(self) -> bool:
+        return self.reason is not None
+
+    def check(self) -> None:
+        """Raise :class:`Stopped` if a stop was asked for."""
+        if self.reason is not None:
+            raise Stopped(self.reason)

@@ -82,7 +82,7 @@ def _optional(inner):
 
 
 def _steps(key, v):
-    if not isinstance(v, list) or not all(isinstance(p, list) and len(p) == 2 for p in v):
+    if not isinstance(v, (list, tuple)) or not all(isinstance(p, (list, tuple)) and len(p) == 2 for p in v):
         raise ConfigError(f"{key} = {v!r}: expected a list of [time_s, heading_deg] pairs")
     out, last = [], -math.inf
     for i, (t, h) in enumerate(v):

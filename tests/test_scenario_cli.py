@@ -93,3 +93,11 @@ def test_cli_bad_input_is_one_line_and_exit_2(tmp_path):
     broken.write_text("[wave\n")
     out = run_cli("design", "--scenario", str(broken))
     assert out.returncode == 2 and "not valid TOML" in out.stderr
+
+
+def test_overrides_keep_a_heading_schedule():
+    sc = load_scenario("heading-steps")
+    steps = sc.get("reference", "steps")
+    assert len(steps) >= 3
+    again = sc.with_overrides({"weights": {"R": 50.0}})
+    assert again.get("reference", "steps") == steps and again.R == 50.0

@@ -105,7 +105,7 @@ def main(argv=None) -> int:
         goal = "" if m["rt_s"] is None else f"{m['rt_s'] / GOAL_RT_S:.2f}"
         print(f"{key:<20} {rt:>14} {m['rtf']:>9.2f} {m['rtf'] / base:>17.3f} {goal:>12}")
     print(f"{'bare TCP ping-pong':<20} {pp:>14.0f} {'':>9} {'':>17} {pp / GOAL_RT_S:>12.2f}")
-    print(f"lockstep timeouts: " + ", ".join(f"{k} {m.get('timeouts', 0)}" for k, m in best.items() if m["rt_s"]))
+    print("lockstep timeouts: " + ", ".join(f"{k} {m.get('timeouts', 0)}" for k, m in best.items() if m["rt_s"]))
     return 0
 
 

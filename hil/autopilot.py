@@ -321,11 +321,11 @@ class MavlinkAutopilot:
     # -- main loop -------------------------------------------------------------------------
     def run(self) -> int:
         cfg = self.cfg
-        from odrc.runner import Terminated, sigterm_as_exception
+        from odrc.stop import Terminated, signals_raise
 
         code = EXIT_OK
         try:
-            with sigterm_as_exception():
+            with signals_raise():
                 if cfg.gcs is not None:
                     self.gcs = GcsLink(cfg.gcs, bind_host=cfg.gcs_bind, allow_remote=cfg.allow_remote,
                                        system_id=cfg.system_id, component_id=cfg.component_id,

@@ -48,7 +48,7 @@ import select
 import socket
 import sys
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, TextIO
 
@@ -540,25 +540,18 @@ def run_bridge(sc, config: BridgeConfig, *, duration_s: float | None = None, out
     ``on_open(port)`` is called once the port is bound, before waiting for a client (so a
     caller can start the client process).
     """
-    from odrc.build import build_design, build_plant_config, build_sea, run_seeds
-    from odrc.controllers.reference import HeadingReference
     from odrc.plant import Plant
     from odrc.recorder import RunRecorder
-    from odrc.runner import Progress, RunResult, Terminated, default_out_dir, heading_reference
+    from odrc.runner import Progress, RunResult, default_out_dir, prepare_run, run_metrics
 
     stream = stream if stream is not None else sys.stderr
-    duration = sc.sections["run"]["duration_s"] if duration_s is None else float(duration_s)
-    if not (math.isfinite(duration) and duration > 0):
-        raise ConfigError(f"duration = {duration_s!r}: expected a number of seconds > 0")
-    seeds = run_seeds(seed)
-    sea = build_sea(sc, seeds["wave"])
-    design = build_design(sc, sea=sea)
-    pcfg = build_plant_config(sc, seed, sea=sea)
+    setup = prepare_run(sc, seed=seed, duration_s=duration_s)
+    duration, seeds, design, pcfg, control_dt = (setup.duration_s, setup.seeds, setup.design, setup.plant,
+                                                 setup.control_dt_s)
     P.physics_dt_us(pcfg.physics_dt_s)
-    control_dt = sc.sections["plant"]["control_dt_s"]
     log_period = config.log_period_s or control_dt
     log_every = max(1, int(round(log_period / pcfg.physics_dt_s)))
-    reference = HeadingReference(heading_reference(sc))
+    reference = setup.reference
     sign = P.steering_sign(design.model)
     out = Path(out_dir) if out_dir is not None else default_out_dir(sc, controller_label)
     sensors = SensorSuite(pcfg.physics_dt_s, noise=config.noise, rates=config.rates, mag_field=config.mag_field,
@@ -584,7 +577,7 @@ def run_bridge(sc, config: BridgeConfig, *, duration_s: float | None = None, out
                 wall0 = meter.start = meter.last = time.monotonic()
                 bridge.run(plant, rec, duration_s=duration, reference=reference, sign=sign, log_every=log_every,
                            sensors=sensors, progress=meter.update)
-        except (Stopped, KeyboardInterrupt, Terminated) as exc:
+        except (Stopped, KeyboardInterrupt) as exc:
             status, message = "interrupted", f"stopped by {'Ctrl-C' if isinstance(exc, KeyboardInterrupt) else exc}"
         except SimulationError as exc:
             status, message = "diverged", str(exc)
@@ -599,15 +592,15 @@ def run_bridge(sc, config: BridgeConfig, *, duration_s: float | None = None, out
             summary = bridge.summary()
             bridge.close()
             sim_t = plant.time
-            extra = {"sim_s": sim_t, "wall_s": wall, "steps": int(round(sim_t / pcfg.physics_dt_s)),
-                     "control_dt_s": control_dt, "rtf": sim_t / wall if wall > 0 else None,
-                     "scenario": sc.name, "controller": controller_label, "seed": seed, "message": message,
-                     "lockstep": config.lockstep, "steering_sign": sign,
-                     "round_trips_per_s": summary["round_trips"] / wall if wall > 0 else None,
-                     "mag_field_ned_gauss": list(config.mag_field.ned_gauss), "mag_field_source": config.mag_field.source,
-                     "origin": {"lat_deg": config.origin.lat_deg, "lon_deg": config.origin.lon_deg,
-                                "name": config.origin.name},
-                     "signing": config.signing_key is not None}
+            extra = run_metrics(setup, sim_t, wall, scenario=sc.name, controller=controller_label, seed=seed,
+                                message=message,
+                                lockstep=config.lockstep, steering_sign=sign,
+                                round_trips_per_s=summary["round_trips"] / wall if wall > 0 else None,
+                                mag_field_ned_gauss=list(config.mag_field.ned_gauss),
+                                mag_field_source=config.mag_field.source,
+                                origin={"lat_deg": config.origin.lat_deg, "lon_deg": config.origin.lon_deg,
+                                        "name": config.origin.name},
+                                signing=config.signing_key is not None)
             extra.update(summary)
             metrics = rec.close(status=status, extra_metrics=extra, plots=plots)
             print(f"odrc hil: {status}{(': ' + message) if message else ''}; faults:\n{bridge.fault_report()}",

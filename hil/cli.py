@@ -18,8 +18,6 @@ import math
 import os
 import subprocess
 import sys
-import tempfile
-import time
 from pathlib import Path
 from typing import Any, Sequence, TextIO
 
@@ -382,17 +380,10 @@ def _append_child_status(out: Path, proc) -> int | None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m hil hil|autopilot ...``: the two commands without odrc's own CLI (same exit codes)."""
-    from odrc.errors import OdrcError
+    from odrc.cli import report_errors
 
     parser = argparse.ArgumentParser(prog="python -m hil", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     add_hil_commands(sub)
     args = parser.parse_args(argv)
-    try:
-        return args.handler(args)
-    except ConfigError as exc:
-        print(f"odrc: error: {exc}", file=sys.stderr)
-        return 2
-    except OdrcError as exc:
-        print(f"odrc: {type(exc).__name__}: {exc}", file=sys.stderr)
-        return 1
+    return report_errors(args.handler, args)

@@ -30,7 +30,6 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from . import protocol as P
 from .frames import quat_to_euler
 
 

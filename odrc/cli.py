@@ -117,6 +117,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("design", help="Riccati, Sylvester and observer design of a scenario")
     _add_scenario(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(handler=_design)
 
     p = sub.add_parser("approx", help="successive approximation (25)-(27) and J_k of Table 3")
     _add_scenario(p)
@@ -124,9 +125,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--horizon", type=float, default=None, help="horizon in s (default: the scenario's)")
     p.add_argument("--dt", type=float, default=None, help="grid step in s (default: the scenario's)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(handler=_approx)
 
     p = sub.add_parser("scenarios", help="list the shipped scenarios")
     p.add_argument("--json", action="store_true")
+    p.set_defaults(handler=_scenarios)
 
     from .runner_cli import add_run_commands
 
@@ -147,39 +150,55 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    from .scenario import load_scenario, shipped_scenarios
+def _scenarios(args: argparse.Namespace) -> int:
+    from .scenario import shipped_scenarios
 
+    listing = shipped_scenarios()
+    if args.json:
+        print(json.dumps(listing, indent=2))
+    else:
+        width = max(len(k) for k in listing)
+        for name, desc in listing.items():
+            print(f"{name:<{width}}  {desc}")
+    return 0
+
+
+def _design(args: argparse.Namespace) -> int:
+    from .scenario import load_scenario
+
+    rep = design_report(load_scenario(args.scenario))
+    print(json.dumps(rep)) if args.json else _print_design(rep, sys.stdout)
+    return 0
+
+
+def _approx(args: argparse.Namespace) -> int:
+    from .scenario import load_scenario
+
+    if args.iterations is not None and args.iterations < 1:
+        raise ConfigError(f"--iterations = {args.iterations}: expected an integer >= 1")
+    rep = approx_report(load_scenario(args.scenario), args.iterations, args.horizon, args.dt)
+    print(json.dumps(rep)) if args.json else _print_approx(rep, sys.stdout)
+    return 0
+
+
+def report_errors(handler, args: argparse.Namespace) -> int:
+    """Run a command handler; our errors become one line on stderr and an exit code.
+
+    ConfigError (bad input) exits 2, any other OdrcError (a failed design, a blow-up) 1.
+    """
     try:
-        if args.command == "scenarios":
-            listing = shipped_scenarios()
-            if args.json:
-                print(json.dumps(listing, indent=2))
-            else:
-                width = max(len(k) for k in listing)
-                for name, desc in listing.items():
-                    print(f"{name:<{width}}  {desc}")
-            return 0
-        if args.command in ("design", "approx"):
-            sc = load_scenario(args.scenario)
-            if args.command == "design":
-                rep = design_report(sc)
-                print(json.dumps(rep)) if args.json else _print_design(rep, sys.stdout)
-            else:
-                if args.iterations is not None and args.iterations < 1:
-                    raise ConfigError(f"--iterations = {args.iterations}: expected an integer >= 1")
-                rep = approx_report(sc, args.iterations, args.horizon, args.dt)
-                print(json.dumps(rep)) if args.json else _print_approx(rep, sys.stdout)
-            return 0
-        return args.handler(args)
+        return handler(args)
     except ConfigError as exc:
         print(f"odrc: error: {exc}", file=sys.stderr)
         return 2
     except OdrcError as exc:
         print(f"odrc: {type(exc).__name__}: {exc}", file=sys.stderr)
         return 1
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return report_errors(args.handler, args)
 
 
 if __name__ == "__main__":  # pragma: no cover

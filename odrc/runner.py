@@ -9,14 +9,12 @@ cleanly on Ctrl-C or SIGTERM, between two complete rows (status ``interrupted``)
 from __future__ import annotations
 
 import math
-import signal
 import sys
 import time
-from contextlib import contextmanager
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
-from typing import Any, Iterator, TextIO
+from typing import Any, TextIO
 
 from threadpoolctl import threadpool_limits
 
@@ -45,36 +43,6 @@ class RunResult:
     @property
     def log_path(self) -> Path:
         return self.out_dir / "log.csv"
-
-
-class Terminated(Exception):
-    """Raised in the main thread on SIGTERM so that a loop unwinds like on Ctrl-C.
-
-    For loops that must not stop inside a write, use :class:`odrc.stop.StopRequest`.
-    """
-
-
-@contextmanager
-def sigterm_as_exception() -> Iterator[None]:
-    """Turn SIGTERM into :class:`Terminated` for the duration (main thread only)."""
-    try:
-        previous = signal.getsignal(signal.SIGTERM)
-    except ValueError:  # pragma: no cover - not the main thread
-        yield
-        return
-
-    def handler(signum, frame):
-        raise Terminated(f"signal {signum}")
-
-    try:
-        signal.signal(signal.SIGTERM, handler)
-    except ValueError:  # pragma: no cover - not the main thread
-        yield
-        return
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
 
 
 def heading_reference(sc: Scenario) -> list[tuple[float, float]]:
@@ -138,6 +106,45 @@ class Progress:
             self.stream.flush()
 
 
+@dataclass(frozen=True)
+class RunSetup:
+    """Everything a run builds from its scenario before the loop starts (see :func:`prepare_run`)."""
+
+    duration_s: float
+    seeds: dict
+    sea: Any
+    design: Any
+    plant: Any
+    control_dt_s: float
+    reference: Any
+
+
+def prepare_run(sc: Scenario, *, seed: int | None = None, duration_s: float | None = None) -> RunSetup:
+    """Check the duration and build the sea, the design, the plant config and the reference.
+
+    Shared by :func:`run_scenario`, the MAVLink bridge and the viewer, so that all three run
+    the same thing for the same scenario and seed.
+    """
+    from .controllers.reference import HeadingReference
+
+    duration = sc.sections["run"]["duration_s"] if duration_s is None else float(duration_s)
+    if not (math.isfinite(duration) and duration > 0):
+        raise ConfigError(f"duration = {duration_s!r}: expected a number of seconds > 0")
+    seeds = run_seeds(seed)
+    sea = build_sea(sc, seeds["wave"])
+    design = build_design(sc, sea=sea)
+    pcfg = build_plant_config(sc, seed, sea=sea)
+    return RunSetup(duration, seeds, sea, design, pcfg, sc.sections["plant"]["control_dt_s"],
+                    HeadingReference(heading_reference(sc)))
+
+
+def run_metrics(setup: RunSetup, sim_s: float, wall_s: float, **labels: Any) -> dict:
+    """The run-level entries of ``metrics.json``: time, steps, rates and the given labels."""
+    dt = setup.plant.physics_dt_s
+    return {"sim_s": sim_s, "wall_s": wall_s, "steps": int(round(sim_s / dt)), "control_dt_s": setup.control_dt_s,
+            "rtf": sim_s / wall_s if wall_s > 0 else None, **labels}
+
+
 def run_scenario(sc: Scenario, *, controller: str | None = None, duration_s: float | None = None,
                  seed: int | None = None, out_dir: str | Path | None = None, plots: bool = True,
                  progress: bool | None = None, controller_options: dict | None = None,
@@ -167,28 +174,21 @@ def run_scenario(sc: Scenario, *, controller: str | None = None, duration_s: flo
         ``status`` is ``completed``, ``interrupted`` or ``diverged``.
     """
     from .controllers import make_controller
-    from .controllers.reference import HeadingReference
     from .plant import Plant
 
     name = controller or sc.sections["run"]["controller"]
-    duration = sc.sections["run"]["duration_s"] if duration_s is None else float(duration_s)
-    if not (math.isfinite(duration) and duration > 0):
-        raise ConfigError(f"duration = {duration_s!r}: expected a number of seconds > 0")
-    seeds = run_seeds(seed)
-    sea = build_sea(sc, seeds["wave"])
-    design = build_design(sc, sea=sea)
-    pcfg = build_plant_config(sc, seed, sea=sea)
-    control_dt = sc.sections["plant"]["control_dt_s"]
+    setup = prepare_run(sc, seed=seed, duration_s=duration_s)
+    design, pcfg, control_dt, reference = setup.design, setup.plant, setup.control_dt_s, setup.reference
+    duration = setup.duration_s
     n_sub = int(round(control_dt / pcfg.physics_dt_s))
     steps_total = int(round(duration / control_dt))
-    reference = HeadingReference(heading_reference(sc))
     out = Path(out_dir) if out_dir is not None else default_out_dir(sc, name)
 
     # The loop's matrices are 4x4 to 20x20: BLAS threads only add overhead (25 % here) and
     # oversubscribe the cores when sweeps run one process per core.
     with threadpool_limits(limits=1, user_api="blas"), Plant(pcfg) as plant:
         ctrl = make_controller(name, design, dt=control_dt, reference=reference,
-                               wave_state=exosystem_state_of(plant, sea),
+                               wave_state=exosystem_state_of(plant, setup.sea),
                                rudder_limit_rad=pcfg.rudder_limit_rad, **(controller_options or {}))
         rec = RunRecorder(out, Q=design.Q, R=float(design.R[0, 0]), rudder_limit_rad=pcfg.rudder_limit_rad,
                           physics_dt_s=pcfg.physics_dt_s, title=f"{sc.name} / {name}")
@@ -224,9 +224,7 @@ def run_scenario(sc: Scenario, *, controller: str | None = None, duration_s: flo
             meter.done()
             wall = time.monotonic() - wall0
             sim_t = plant.time
-            extra = {"sim_s": sim_t, "wall_s": wall, "steps": int(round(sim_t / pcfg.physics_dt_s)),
-                     "control_dt_s": control_dt, "rtf": sim_t / wall if wall > 0 else None,
-                     "scenario": sc.name, "controller": name, "seed": seed, "message": message}
+            extra = run_metrics(setup, sim_t, wall, scenario=sc.name, controller=name, seed=seed, message=message)
             extra.update(_controller_stats(ctrl))
             metrics = rec.close(status=status, extra_metrics=extra, plots=plots)
     return RunResult(out, metrics, status, message)

@@ -11,20 +11,17 @@ def view_scenario(sc: Scenario, *, controller: str | None = None, duration_s: fl
     """Run the scenario's closed loop and show it in ``mujoco.viewer`` until the window closes."""
     import mujoco.viewer
 
-    from .build import build_design, build_plant_config, build_sea, exosystem_state_of
+    from .build import exosystem_state_of
     from .controllers import make_controller
-    from .controllers.reference import HeadingReference
     from .plant import Plant
-    from .runner import heading_reference
+    from .runner import prepare_run
 
     name = controller or sc.sections["run"]["controller"]
-    duration = duration_s or sc.sections["run"]["duration_s"]
-    sea = build_sea(sc)
-    design = build_design(sc, sea=sea)
-    pcfg = build_plant_config(sc, sea=sea)
-    control_dt = sc.sections["plant"]["control_dt_s"]
+    setup = prepare_run(sc, duration_s=duration_s)
+    duration, sea, design, pcfg, control_dt = (setup.duration_s, setup.sea, setup.design, setup.plant,
+                                               setup.control_dt_s)
     n_sub = int(round(control_dt / pcfg.physics_dt_s))
-    reference = HeadingReference(heading_reference(sc))
+    reference = setup.reference
     with Plant(pcfg) as plant:
         ctrl = make_controller(name, design, dt=control_dt, reference=reference,
                                wave_state=exosystem_state_of(plant, sea),

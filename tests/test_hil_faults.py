@@ -57,7 +57,6 @@ def _serve(client, n, on_step=None, steer=STEER):
 
 
 def test_corrupt_frames_bad_values_and_odd_messages(tmp_path):
-    faults = {}
 
     def script(port, bridge):
         c = RawClient(port)

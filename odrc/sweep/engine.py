@@ -8,13 +8,11 @@ missing.
 from __future__ import annotations
 
 import functools
-import signal
 import sys
 import time
-from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterator, TextIO
+from typing import TextIO
 
 from ..errors import ConfigError
 from .grid import Grid
@@ -86,24 +84,6 @@ class ProgressBar:
             self.stream.flush()
 
 
-@contextmanager
-def sigint_raises() -> Iterator[None]:
-    """Make SIGINT raise KeyboardInterrupt for the duration, even where it was ignored.
-
-    A shell starts background jobs with SIGINT ignored; ``kill -INT`` must still stop a
-    sweep cleanly.  Main thread only (elsewhere a no-op).
-    """
-    try:
-        previous = signal.signal(signal.SIGINT, signal.default_int_handler)
-    except ValueError:  # pragma: no cover - not the main thread
-        yield
-        return
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
-
-
 def _clock(s: float) -> str:
     s = int(round(s))
     h, rem = divmod(s, 3600)
@@ -138,7 +118,7 @@ def run_sweep(grid: Grid, base, out_csv: str | Path, *, backend: str = "local", 
     and flushed when it arrives.  See :class:`~odrc.sweep.results.ResultsFile` for
     ``resume``, ``overwrite`` and ``retry_errors``.
     """
-    from ..runner import Terminated, sigterm_as_exception
+    from ..stop import Terminated, signals_raise
 
     specs = grid.specs()
     be = make_backend(backend, workers, address)
@@ -148,7 +128,7 @@ def run_sweep(grid: Grid, base, out_csv: str | Path, *, backend: str = "local", 
     bar = ProgressBar(len(todo), stream, progress, skipped=len(specs) - len(todo))
     status, done, errors = "completed", 0, 0
     try:
-        with sigterm_as_exception(), sigint_raises():
+        with signals_raise():
             try:
                 with be:
                     for row in be.map_unordered(functools.partial(run_point, base=base), todo):

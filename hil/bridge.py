@@ -64,7 +64,7 @@ from .sensors import EARTH_FIELD, MagneticField, SensorNoise, SensorRates, Senso
 LOCKSTEP_MODES = ("strict", "bounded", "off")
 FAILSAFES = ("neutral", "hold")
 #: Extra log columns of a bridged run (after odrc.recorder.LOG_COLUMNS).
-EXTRA_COLUMNS = ("steering", "throttle", "armed", "failsafe", "peer_connected", "time_usec", "act_time_usec")
+EXTRA_COLUMNS = ("psi_i_ctrl", "steering", "throttle", "armed", "failsafe", "peer_connected", "time_usec", "act_time_usec")
 
 
 @dataclass(frozen=True)
@@ -452,7 +452,7 @@ class HilBridge:
         :class:`Stopped` (SIGINT / SIGTERM, between two steps), SimulationError and other
         exceptions propagate; the caller closes the recorder.
         """
-        from odrc.runner import check_state
+        from odrc.runner import ErrorIntegral, check_state
 
         dt = plant.dt
         dt_us = P.physics_dt_us(dt)
@@ -460,7 +460,7 @@ class HilBridge:
         n_steps = int(round(duration_s / dt))
         limit = plant.config.rudder_limit_rad
         pacer = Pacer(self.cfg.speed_factor)
-        psi_i_own, prev = 0.0, None
+        integral = ErrorIntegral()
         self.wall_start = time.monotonic()
         for k in range(n_steps + 1):
             self.stop.check()
@@ -480,14 +480,11 @@ class HilBridge:
             rudder = self.rudder(meas.t, limit, sign)
             if k % log_every == 0 or k == n_steps:
                 psi_ref = self._named.get("psi_ref", reference(meas.t))
-                e = math.remainder(psi_ref - meas.psi, 2 * math.pi)
-                if prev is not None:
-                    psi_i_own += 0.5 * (e + prev[0]) * (meas.t - prev[1])
-                prev = (e, meas.t)
+                psi_i = integral.update(meas.t, math.remainder(psi_ref - meas.psi, 2 * math.pi))
                 cmd = self.cmd
-                recorder.record(meas, psi_ref=psi_ref, psi_i=self._named.get("psi_i", psi_i_own),
-                                rudder_cmd=rudder,
-                                extra={"steering": cmd.steering if cmd else 0.0,
+                recorder.record(meas, psi_ref=psi_ref, psi_i=psi_i, rudder_cmd=rudder,
+                                extra={"psi_i_ctrl": self._named.get("psi_i", float("nan")),
+                                       "steering": cmd.steering if cmd else 0.0,
                                        "throttle": cmd.throttle if cmd else 0.0,
                                        "armed": float(bool(cmd and cmd.armed)),
                                        "failsafe": float(self.in_failsafe),

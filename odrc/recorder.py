@@ -16,10 +16,12 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from .errors import ConfigError
 from .metrics import tracking_metrics
 
 #: Columns of ``log.csv``, SI units and radians.  ``v``, ``r`` are body-frame sway and yaw
-#: rate relative to the water; ``rudder`` is the actual joint angle; ``current_u``,
+#: rate relative to the water; ``psi_i`` is the integral of psi_e over the run (the state
+#: x4 of (6) that index J uses, whatever a controller's own anti-windup integral did); ``rudder`` is the actual joint angle; ``current_u``,
 #: ``current_v`` the current's components along the body x (forward) and y (starboard) axes;
 #: ``current_n``, ``current_e`` the same current in the NED frame; ``z`` the depth (m, down).
 LOG_COLUMNS: tuple[str, ...] = ("t", "x", "y", "z", "roll", "pitch", "psi", "psi_ref", "psi_e", "psi_i",
@@ -67,7 +69,11 @@ class RunRecorder:
     def __init__(self, out_dir: str | Path, *, Q: np.ndarray, R: float, rudder_limit_rad: float,
                  physics_dt_s: float, extra_columns: Sequence[str] = (), title: str = "") -> None:
         self.out_dir = Path(out_dir)
-        self.out_dir.mkdir(parents=True, exist_ok=True)
+        try:
+            self.out_dir.mkdir(parents=True, exist_ok=True)
+            self._file = open(self.out_dir / "log.csv", "w", newline="", encoding="utf-8")
+        except OSError as exc:
+            raise ConfigError(f"out = {str(out_dir)!r}: cannot write the run's files there ({exc.strerror})") from None
         self.Q = np.asarray(Q, float)
         self.R = float(R)
         self.rudder_limit_rad = float(rudder_limit_rad)
@@ -75,7 +81,6 @@ class RunRecorder:
         self.columns = LOG_COLUMNS + tuple(extra_columns)
         self.title = title
         self._rows: list[list[float]] = []
-        self._file = open(self.out_dir / "log.csv", "w", newline="", encoding="utf-8")
         self._csv = csv.writer(self._file)
         self._csv.writerow(self.columns)
         self._file.flush()

@@ -45,6 +45,26 @@ class RunResult:
         return self.out_dir / "log.csv"
 
 
+class ErrorIntegral:
+    """The true integral of the heading error, psi_I = int psi_e dt (trapezoid), for the log.
+
+    psi_e is wrapped to [-pi, pi); each step integrates its continuous continuation across
+    +-pi.  Controllers keep their own (anti-windup) integrals; this one is the state x4 of (6)
+    that index J (16) is evaluated on, the same whatever the controller.
+    """
+
+    def __init__(self) -> None:
+        self.value = 0.0
+        self._last: tuple[float, float] | None = None
+
+    def update(self, t: float, psi_e: float) -> float:
+        if self._last is not None:
+            e0, t0 = self._last
+            self.value += 0.5 * (2.0 * e0 + math.remainder(psi_e - e0, 2.0 * math.pi)) * (t - t0)
+        self._last = (psi_e, t)
+        return self.value
+
+
 def heading_reference(sc: Scenario) -> list[tuple[float, float]]:
     """The scenario's heading reference as (t_s, psi_rad) steps."""
     ref = sc.sections["reference"]
@@ -191,10 +211,11 @@ def run_scenario(sc: Scenario, *, controller: str | None = None, duration_s: flo
                                wave_state=exosystem_state_of(plant, setup.sea),
                                rudder_limit_rad=pcfg.rudder_limit_rad, **(controller_options or {}))
         rec = RunRecorder(out, Q=design.Q, R=float(design.R[0, 0]), rudder_limit_rad=pcfg.rudder_limit_rad,
-                          physics_dt_s=pcfg.physics_dt_s, title=f"{sc.name} / {name}")
+                          physics_dt_s=pcfg.physics_dt_s, title=f"{sc.name} / {name}",
+                          extra_columns=("psi_i_ctrl",))
         meter = Progress(duration, stream, progress)
         status, message = "completed", ""
-        psi_i_own, prev_e, prev_t = 0.0, None, None
+        integral = ErrorIntegral()
         wall0 = time.monotonic()
         k = 0
         try:
@@ -205,13 +226,9 @@ def run_scenario(sc: Scenario, *, controller: str | None = None, duration_s: flo
                     check_state(meas)
                     psi_ref = reference(meas.t)
                     cmd = float(ctrl.update(meas.t, meas)) if k < steps_total else float(meas.rudder_cmd)
-                    e = math.remainder(psi_ref - meas.psi, 2 * math.pi)
-                    if prev_e is not None:
-                        psi_i_own += 0.5 * (e + prev_e) * (meas.t - prev_t)
-                    prev_e, prev_t = e, meas.t
-                    psi_i = getattr(ctrl, "psi_I", None)
-                    rec.record(meas, psi_ref=psi_ref, psi_i=psi_i_own if psi_i is None else float(psi_i),
-                               rudder_cmd=cmd)
+                    psi_i = integral.update(meas.t, math.remainder(psi_ref - meas.psi, 2 * math.pi))
+                    rec.record(meas, psi_ref=psi_ref, psi_i=psi_i, rudder_cmd=cmd,
+                               extra={"psi_i_ctrl": getattr(ctrl, "psi_I", float("nan"))})
                     if k == steps_total:
                         break
                     plant.step(cmd, n_sub)
@@ -220,6 +237,9 @@ def run_scenario(sc: Scenario, *, controller: str | None = None, duration_s: flo
             status, message = "interrupted", f"stopped by {'Ctrl-C' if isinstance(exc, KeyboardInterrupt) else exc}"
         except SimulationError as exc:
             status, message = "diverged", str(exc)
+        except Exception as exc:  # keep the log of a run that failed for any other reason
+            status, message = "error", f"{type(exc).__name__}: {exc}"
+            raise
         finally:
             meter.done()
             wall = time.monotonic() - wall0

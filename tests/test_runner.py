@@ -160,3 +160,45 @@ def test_compare_runs_every_pair_on_the_same_sea(tmp_path):
     assert not np.array_equal(a["rudder_cmd"], b["rudder_cmd"])          # different controllers
     bad = odrc("compare", "--controllers", "odrc,bogus")
     assert bad.returncode == 2 and "'bogus' is not one of" in bad.stderr
+
+
+def test_error_integral_is_continuous_across_pi():
+    from odrc.runner import ErrorIntegral
+
+    integ = ErrorIntegral()
+    # psi_e passes from +179 deg to -179 deg: continuously it is +179 -> +181 deg
+    integ.update(0.0, math.radians(179.0))
+    value = integ.update(1.0, math.radians(-179.0))
+    assert value == pytest.approx(math.radians(180.0))
+
+
+def test_unwritable_out_dir_is_one_line_exit_2(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    res = odrc("run", "--scenario", "calm", "--duration", "1", "--out", str(blocker / "run"))
+    assert res.returncode == 2
+    assert "cannot write the run's files there" in res.stderr and res.stderr.strip().count("\n") == 0
+
+
+def test_a_failing_step_is_recorded_as_error(tmp_path, monkeypatch):
+    from odrc import runner as runner_mod
+
+    class Boom(Exception):
+        pass
+
+    calls = {"n": 0}
+    original = runner_mod.check_state
+
+    def exploding_check(meas):
+        calls["n"] += 1
+        if calls["n"] == 6:
+            raise Boom("step failed")
+        return original(meas)
+
+    monkeypatch.setattr(runner_mod, "check_state", exploding_check)
+    with pytest.raises(Boom):
+        run_scenario(load_scenario("calm"), controller="lqr", duration_s=5, out_dir=tmp_path / "boom",
+                     plots=False, progress=False)
+    metrics = json.loads((tmp_path / "boom" / "metrics.json").read_text())
+    assert metrics["status"] == "error" and "step failed" in metrics["message"]
+    assert metrics["rows"] == 5 == len(read_log(tmp_path / "boom" / "log.csv")["t"])

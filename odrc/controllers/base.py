@@ -129,7 +129,8 @@ class HeadingIntegrator:
     def update(self, t: float, psi_e: float, u_rest: float, gain: float, limit: float) -> float:
         """Integrate from the previous sample to (t, psi_e); returns psi_I."""
         if self._t is not None and t > self._t:
-            inc = 0.5 * (psi_e + self._e) * (t - self._t)
+            # psi_e is wrapped: take the continuous continuation of the last sample across +-pi
+            inc = 0.5 * (self._e + (self._e + ssa(psi_e - self._e))) * (t - self._t)
             cand = self.value + inc
             u_cand = u_rest + gain * cand
             if abs(u_cand) > limit and gain * inc * u_cand > 0.0:

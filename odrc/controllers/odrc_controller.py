@@ -134,8 +134,12 @@ class OdrcController:
         Precision of Remark 3 (relative change of J_approx).
     max_iterations : int
         Largest k tried per replan.
-    derivative : {"auto", "difference", "measured"}
-        Source of (v', r') for the d reconstruction (:mod:`odrc.controllers.observer`).
+    derivative : {"difference", "auto", "measured"}
+        Source of (v', r') for the d reconstruction (:mod:`odrc.controllers.observer`):
+        "difference" (default) the difference quotient of the measured v and r only;
+        "measured" the measurement's ``v_dot``, ``r_dot`` (a plant that hands out its exact
+        accelerations makes the reconstruction exact, which flatters the observer); "auto"
+        those when present, else the difference.
     rudder_signal : {"continuous", "held"}
         How the actual rudder angle moves between samples, for the reconstruction:
         continuously (servo; trapezoid of the samples) or held (ideal ZOH actuator).
@@ -154,7 +158,7 @@ class OdrcController:
                  wave_state: Callable[[], np.ndarray] | None = None,
                  compensation: str = DEFAULT_COMPENSATION, replan_s: float = 1.0, horizon_s: float = 20.0,
                  plan_dt_s: float = 0.05, eps: float = 0.05, max_iterations: int = 6,
-                 derivative: str = "auto", rudder_signal: str = "continuous", rudder_limit_rad: float = DEFAULT_RUDDER_LIMIT_RAD,
+                 derivative: str = "difference", rudder_signal: str = "continuous", rudder_limit_rad: float = DEFAULT_RUDDER_LIMIT_RAD,
                  name: str | None = None) -> None:
         if mode not in MODES:
             raise ConfigError(f"odrc.mode = {mode!r}: expected one of {', '.join(MODES)}")

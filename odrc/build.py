@@ -107,7 +107,10 @@ def build_sea(sc: Scenario, seed: int | None = None) -> Sea:
     if w["gains"] is not None:
         gains = np.asarray(w["gains"], float)
     elif w["load"] == "froude-krylov":
-        gains = waves.froude_krylov_gains(omega, amplitude, w["load_depth_m"], HULL_MASS_KG / RHO_SEAWATER_KG_M3)
+        # The beam component of the load at the nominal heading; with encounter "follow" the
+        # frequencies track the heading but this factor stays at its nominal value.
+        gains = waves.froude_krylov_gains(omega, amplitude, w["load_depth_m"], HULL_MASS_KG / RHO_SEAWATER_KG_M3,
+                                          encounter_angle_rad=direction - nominal_heading_rad(sc))
     else:
         gains = amplitude
     # Components in the spectrum's far tail carry nothing and make the exosystem unobservable.

@@ -18,6 +18,7 @@ H = [gain_1 .. gain_N, 0 .. 0] (eqs (13)-(15)).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -208,15 +209,18 @@ def exosystem_state(t: np.ndarray | float, frequencies_rad_s: np.ndarray,
 
 def froude_krylov_gains(omega: np.ndarray, amplitude_m: np.ndarray, depth_m: float,
                         displaced_volume_m3: float, rho_kg_m3: float = 1025.0,
-                        added_mass_coefficient: float = 1.0, g: float = GRAVITY_M_S2) -> np.ndarray:
+                        added_mass_coefficient: float = 1.0, g: float = GRAVITY_M_S2,
+                        encounter_angle_rad: float = math.pi / 2) -> np.ndarray:
     """Sway force per wave component (N) on a small submerged body, deep-water Morison inertia term.
 
-    F_i = rho V (1 + C_a) omega_i^2 T_i exp(-k_i z), k_i = omega_i^2 / g: the horizontal
-    orbital acceleration at the body's depth ``z`` times its displaced plus added mass.
+    F_i = rho V (1 + C_a) omega_i^2 T_i exp(-k_i z) |sin beta|, k_i = omega_i^2 / g: the
+    athwartships component of the horizontal orbital acceleration at the body's depth ``z``
+    times its displaced plus added mass.  beta is the encounter angle (0 following, pi/2
+    beam, pi head seas), so head and following seas push the hull sideways only little.
     This gives the coefficient model's d (a force, as in eq. (3)) a physical scale; the
     paper's printed model uses its own gains instead.
     """
     omega = np.asarray(omega, dtype=float)
     k = omega**2 / g
     return rho_kg_m3 * displaced_volume_m3 * (1.0 + added_mass_coefficient) * omega**2 \
-        * np.asarray(amplitude_m, dtype=float) * np.exp(-k * depth_m)
+        * np.asarray(amplitude_m, dtype=float) * np.exp(-k * depth_m) * abs(math.sin(encounter_angle_rad))

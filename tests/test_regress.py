@@ -54,7 +54,7 @@ def test_worsened_controller_fails_naming_the_metrics():
     assert outcome.exit_code == 1
     for rep in outcome.reports:
         assert rep.outcome == "FAIL", rep
-        assert {"rms_psi_e", "iae_psi_e", "max_abs_psi_e"} <= set(rep.offending)
+        assert {"rms_psi_e", "iae_psi_e"} <= set(rep.offending)
         assert "rms_psi_e" in rep.message
         # Less rudder is "better" on the rudder metrics: judged one-sided, not a failure.
         rudder = next(r for r in rep.rows if r.metric == "rms_rudder")

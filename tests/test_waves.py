@@ -69,3 +69,13 @@ def test_exosystem_output_is_the_sum_of_cosines():
     # and w' = F w
     from scipy.linalg import expm
     np.testing.assert_allclose(expm(F * 7.3) @ w[0], exosystem_state(7.3, freqs, phases), atol=1e-9)
+
+
+def test_froude_krylov_load_is_the_beam_component():
+    from odrc.waves import froude_krylov_gains
+
+    w, amp = np.array([0.6, 0.9]), np.array([0.5, 0.3])
+    beam = froude_krylov_gains(w, amp, 5.0, 6.62)
+    np.testing.assert_allclose(beam, 1025 * 6.62 * 2 * w**2 * amp * np.exp(-w**2 / 9.81 * 5.0))
+    np.testing.assert_allclose(froude_krylov_gains(w, amp, 5.0, 6.62, encounter_angle_rad=np.pi / 6), 0.5 * beam)
+    np.testing.assert_allclose(froude_krylov_gains(w, amp, 5.0, 6.62, encounter_angle_rad=np.pi), 0.0, atol=1e-9)

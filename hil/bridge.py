@@ -218,14 +218,15 @@ class HilBridge:
 
     # -- sockets ---------------------------------------------------------------------------
     def open(self, out_dir: str | Path | None = None) -> int:
-        """Bind the listening socket (and open the tlog); returns the port."""
-        if self.cfg.allow_remote and not is_loopback(self.cfg.host):
-            self._say(f"WARNING: listening on {self.cfg.host}:{self.cfg.port}, reachable from other machines; "
-                      "anyone who can connect can steer the simulated vehicle"
-                      + ("" if self.cfg.signing_key else " (no --signing-key)"))
-        self.listener = tcp_listen(self.cfg.host, self.cfg.port)
-        self.port = int(self.listener.getsockname()[1])
-        if self.cfg.tlog and out_dir is not None:
+        """Bind the listening socket (unless bound already) and open the tlog; returns the port."""
+        if self.listener is None:
+            if self.cfg.allow_remote and not is_loopback(self.cfg.host):
+                self._say(f"WARNING: listening on {self.cfg.host}:{self.cfg.port}, reachable from other machines; "
+                          "anyone who can connect can steer the simulated vehicle"
+                          + ("" if self.cfg.signing_key else " (no --signing-key)"))
+            self.listener = tcp_listen(self.cfg.host, self.cfg.port)
+            self.port = int(self.listener.getsockname()[1])
+        if self.cfg.tlog and out_dir is not None and self.tlog is None:
             self.tlog = TlogWriter(Path(out_dir) / "link.tlog")
         return self.port
 
@@ -554,9 +555,15 @@ def run_bridge(sc, config: BridgeConfig, *, duration_s: float | None = None, out
     sensors = SensorSuite(pcfg.physics_dt_s, noise=config.noise, rates=config.rates, mag_field=config.mag_field,
                           origin=config.origin, seed=0 if seeds["sensors"] is None else seeds["sensors"])
     bridge = HilBridge(config, stream=stream)
+    bridge.open()  # bind first: a port in use is bad input, and nothing has been written yet
     status, message = "completed", ""
     summary: dict[str, Any] = {}
-    with Plant(pcfg) as plant:
+    try:
+        plant_cm = Plant(pcfg)
+    except BaseException:
+        bridge.close()
+        raise
+    with plant_cm as plant:
         rec = RunRecorder(out, Q=design.Q, R=float(design.R[0, 0]), rudder_limit_rad=pcfg.rudder_limit_rad,
                           physics_dt_s=pcfg.physics_dt_s, extra_columns=EXTRA_COLUMNS,
                           title=f"{sc.name} / {controller_label}")

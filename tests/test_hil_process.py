@@ -177,3 +177,19 @@ def test_gcs_link_arms_and_changes_heading(tmp_path):
     assert log["psi"][-1] > math.radians(30.0)                               # it turned to the new heading
     att = gcs.of("ATTITUDE")[-1]
     assert math.isfinite(att.yaw)
+
+
+def test_port_in_use_is_one_line_exit_2_and_writes_nothing(tmp_path):
+    holder = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    holder.bind(("127.0.0.1", 0))
+    holder.listen(1)
+    port = holder.getsockname()[1]
+    try:
+        res = subprocess.run([sys.executable, "-m", "odrc", "hil", "--listen", f"tcp:127.0.0.1:{port}",
+                              "--duration", "1", "--out", str(tmp_path / "run")],
+                             capture_output=True, text=True, timeout=120)
+    finally:
+        holder.close()
+    assert res.returncode == 2, res.stderr
+    assert "cannot bind" in res.stderr and res.stderr.strip().count("\n") == 0
+    assert not (tmp_path / "run" / "log.csv").exists()

@@ -46,7 +46,7 @@ from typing import Any, TextIO
 from odrc.errors import ConfigError
 
 from . import protocol as P
-from .estimator import EstimatorGains, HeadingSwayEstimator
+from .estimator import ControllerMeasurement, EstimatorGains, HeadingSwayEstimator
 from .frames import quat_to_euler
 from .gcs import GcsLink, Telemetry
 from .link import LINK_ID_AUTOPILOT, LinkClosed, LinkStats, MavlinkLink, is_loopback, new_mavlink
@@ -106,42 +106,23 @@ class SteerableReference:
         return self.base(t) if self.override is None else self.override
 
 
-@dataclass
-class TruthState:
-    """The controller's measurement in truth mode (duck-typed odrc.controllers Measurement)."""
-
-    t: float
-    psi: float
-    r: float
-    v: float
-    rudder: float
-    roll: float = 0.0
-    pitch: float = 0.0
-    v_dot: float | None = None
-    r_dot: float | None = None
-
-
 class MavlinkAutopilot:
     """See the module docstring.  ``run()`` returns a process exit code."""
 
     def __init__(self, sc, config: AutopilotConfig, *, seed: int | None = None, stream: TextIO | None = None) -> None:
-        from odrc.build import build_design, build_plant_config, build_sea, run_seeds
         from odrc.controllers import make_controller
-        from odrc.controllers.reference import HeadingReference
-        from odrc.runner import heading_reference
+        from odrc.runner import prepare_run
 
         self.cfg = config
         self.stream = stream if stream is not None else sys.stderr
-        seeds = run_seeds(seed)
-        sea = build_sea(sc, seeds["wave"])
-        design = build_design(sc, sea=sea)
-        pcfg = build_plant_config(sc, seed, sea=sea)
+        setup = prepare_run(sc, seed=seed)  # the same design, plant and reference as the bridge's
+        design, pcfg = setup.design, setup.plant
         self.limit = pcfg.rudder_limit_rad
         self.rate = pcfg.rudder_rate_rad_s
         self.sign = P.steering_sign(design.model)
         self.control_dt = sc.sections["plant"]["control_dt_s"]
         self.ctrl_us = int(round(self.control_dt * 1e6))
-        self.reference = SteerableReference(HeadingReference(heading_reference(sc)))
+        self.reference = SteerableReference(setup.reference)
         self.ctrl = make_controller(config.controller, design, dt=self.control_dt, reference=self.reference,
                                     rudder_limit_rad=self.limit)
         self.estimator = HeadingSwayEstimator(config.mag_field, pcfg.speed_m_s, config.gains)
@@ -213,7 +194,7 @@ class MavlinkAutopilot:
         self.link.send(msgs)
 
     # -- the measurement -------------------------------------------------------------------
-    def _truth_state(self, t: float) -> TruthState | None:
+    def _truth_state(self, t: float) -> ControllerMeasurement | None:
         tr = self._truth
         if "q" not in tr:
             return None
@@ -222,8 +203,8 @@ class MavlinkAutopilot:
         if extra is None:                     # no odrc_truth: HIL_STATE_QUATERNION's cm/s velocity
             vn, ve = tr.get("vel_ned", (0.0, 0.0))
             v = -math.sin(psi) * vn + math.cos(psi) * ve
-            return TruthState(t=t, psi=psi, r=tr["r"], v=v, rudder=self.rudder_model, roll=roll, pitch=pitch)
-        return TruthState(t=t, psi=psi, r=tr["r"], v=extra["v"], rudder=extra["rudder"], roll=roll, pitch=pitch,
+            return ControllerMeasurement(t=t, psi=psi, r=tr["r"], v=v, rudder=self.rudder_model, roll=roll, pitch=pitch)
+        return ControllerMeasurement(t=t, psi=psi, r=tr["r"], v=extra["v"], rudder=extra["rudder"], roll=roll, pitch=pitch,
                           v_dot=extra["v_dot"], r_dot=extra["r_dot"])
 
     def _measurement(self, t: float):

@@ -52,8 +52,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, TextIO
 
-from odrc.errors import ConfigError, SimulationError, check_range
-from odrc.stop import Stopped, StopRequest
+from odrc.errors import ConfigError, check_range
+from odrc.stop import StopRequest
 
 from . import protocol as P
 from .frames import GeoOrigin
@@ -540,7 +540,7 @@ def run_bridge(sc, config: BridgeConfig, *, duration_s: float | None = None, out
     """
     from odrc.plant import Plant
     from odrc.recorder import RunRecorder
-    from odrc.runner import Progress, RunResult, default_out_dir, prepare_run, run_metrics
+    from odrc.runner import Progress, RunOutcome, RunResult, default_out_dir, prepare_run, run_metrics
 
     stream = stream if stream is not None else sys.stderr
     setup = prepare_run(sc, seed=seed, duration_s=duration_s)
@@ -556,7 +556,6 @@ def run_bridge(sc, config: BridgeConfig, *, duration_s: float | None = None, out
                           origin=config.origin, seed=0 if seeds["sensors"] is None else seeds["sensors"])
     bridge = HilBridge(config, stream=stream)
     bridge.open()  # bind first: a port in use is bad input, and nothing has been written yet
-    status, message = "completed", ""
     summary: dict[str, Any] = {}
     try:
         plant_cm = Plant(pcfg)
@@ -568,9 +567,10 @@ def run_bridge(sc, config: BridgeConfig, *, duration_s: float | None = None, out
                           physics_dt_s=pcfg.physics_dt_s, extra_columns=EXTRA_COLUMNS,
                           title=f"{sc.name} / {controller_label}")
         meter = Progress(duration, stream, progress)
+        outcome = RunOutcome()
         wall0 = time.monotonic()
         try:
-            with bridge.stop:
+            with outcome.catching(ConfigError), bridge.stop:
                 bridge.open(out)
                 if on_open is not None:
                     on_open(bridge.port)
@@ -581,17 +581,9 @@ def run_bridge(sc, config: BridgeConfig, *, duration_s: float | None = None, out
                 wall0 = meter.start = meter.last = time.monotonic()
                 bridge.run(plant, rec, duration_s=duration, reference=reference, sign=sign, log_every=log_every,
                            sensors=sensors, progress=meter.update)
-        except (Stopped, KeyboardInterrupt) as exc:
-            status, message = "interrupted", f"stopped by {'Ctrl-C' if isinstance(exc, KeyboardInterrupt) else exc}"
-        except SimulationError as exc:
-            status, message = "diverged", str(exc)
-        except ConfigError as exc:
-            status, message = "error", str(exc)
-        except Exception as exc:  # keep the log of a run that failed for any other reason
-            status, message = "error", f"{type(exc).__name__}: {exc}"
-            raise
         finally:
             meter.done()
+            status, message = outcome.status, outcome.message
             wall = time.monotonic() - wall0
             summary = bridge.summary()
             bridge.close()

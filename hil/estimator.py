@@ -51,8 +51,9 @@ class EstimatorGains:
 
 
 @dataclass
-class EstimatedState:
-    """What the controller reads (duck-typed :class:`odrc.controllers.base.Measurement`)."""
+class ControllerMeasurement:
+    """What the autopilot's controller reads, in truth and in estimated mode alike
+    (duck-typed :class:`odrc.controllers.base.Measurement`)."""
 
     t: float
     psi: float
@@ -64,6 +65,10 @@ class EstimatedState:
     u: float = 0.0
     v_dot: float | None = None
     r_dot: float | None = None
+
+
+#: The estimator's output (kept as a name of its own for readers of this module).
+EstimatedState = ControllerMeasurement
 
 
 class HeadingSwayEstimator:

@@ -11,10 +11,11 @@ from __future__ import annotations
 import math
 import sys
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any, Iterator, TextIO
 
 from threadpoolctl import threadpool_limits
 
@@ -43,6 +44,34 @@ class RunResult:
     @property
     def log_path(self) -> Path:
         return self.out_dir / "log.csv"
+
+
+class RunOutcome:
+    """How a run ended, set by :meth:`catching` around the loop; read in the ``finally``.
+
+    Stops (Ctrl-C, SIGTERM) and blow-ups end the run with status ``interrupted`` or
+    ``diverged`` and are swallowed; any other exception sets ``error`` and propagates, so the
+    caller's ``finally`` still writes the metrics of the partial run.
+    """
+
+    def __init__(self) -> None:
+        self.status, self.message = "completed", ""
+
+    @contextmanager
+    def catching(self, *swallowed: type[BaseException]) -> Iterator["RunOutcome"]:
+        """``swallowed``: further exception types that end the run with status ``error``."""
+        try:
+            yield self
+        except (Stopped, KeyboardInterrupt) as exc:
+            self.status = "interrupted"
+            self.message = f"stopped by {'Ctrl-C' if isinstance(exc, KeyboardInterrupt) else exc}"
+        except SimulationError as exc:
+            self.status, self.message = "diverged", str(exc)
+        except swallowed as exc:
+            self.status, self.message = "error", str(exc)
+        except Exception as exc:
+            self.status, self.message = "error", f"{type(exc).__name__}: {exc}"
+            raise
 
 
 class ErrorIntegral:
@@ -214,12 +243,11 @@ def run_scenario(sc: Scenario, *, controller: str | None = None, duration_s: flo
                           physics_dt_s=pcfg.physics_dt_s, title=f"{sc.name} / {name}",
                           extra_columns=("psi_i_ctrl",))
         meter = Progress(duration, stream, progress)
-        status, message = "completed", ""
+        outcome = RunOutcome()
         integral = ErrorIntegral()
         wall0 = time.monotonic()
-        k = 0
         try:
-            with StopRequest() as stop:
+            with outcome.catching(), StopRequest() as stop:
                 for k in range(steps_total + 1):
                     stop.check()  # Ctrl-C / SIGTERM: stop between two complete rows
                     meas = plant.measurement()
@@ -233,18 +261,12 @@ def run_scenario(sc: Scenario, *, controller: str | None = None, duration_s: flo
                         break
                     plant.step(cmd, n_sub)
                     meter.update(plant.time)
-        except (Stopped, KeyboardInterrupt) as exc:
-            status, message = "interrupted", f"stopped by {'Ctrl-C' if isinstance(exc, KeyboardInterrupt) else exc}"
-        except SimulationError as exc:
-            status, message = "diverged", str(exc)
-        except Exception as exc:  # keep the log of a run that failed for any other reason
-            status, message = "error", f"{type(exc).__name__}: {exc}"
-            raise
         finally:
             meter.done()
             wall = time.monotonic() - wall0
-            sim_t = plant.time
-            extra = run_metrics(setup, sim_t, wall, scenario=sc.name, controller=name, seed=seed, message=message)
+            status, message = outcome.status, outcome.message
+            extra = run_metrics(setup, plant.time, wall, scenario=sc.name, controller=name, seed=seed,
+                                message=message)
             extra.update(_controller_stats(ctrl))
             metrics = rec.close(status=status, extra_metrics=extra, plots=plots)
     return RunResult(out, metrics, status, message)

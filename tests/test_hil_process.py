@@ -159,6 +159,8 @@ def test_gcs_link_arms_and_changes_heading(tmp_path):
         assert (m2.MAV_CMD_CONDITION_YAW, m2.MAV_RESULT_ACCEPTED) in acks
         assert (m2.MAV_CMD_DO_SET_MODE, m2.MAV_RESULT_UNSUPPORTED) in acks
         assert gcs.of("HEARTBEAT")[-1].base_mode & 128                     # armed
+        # position telemetry starts with the first ground-truth message from the simulator
+        gcs.pump(10.0, until=lambda: any(g.lat != 0 for g in gcs.of("GLOBAL_POSITION_INT")))
         for t in ("ATTITUDE", "GLOBAL_POSITION_INT", "VFR_HUD"):
             assert gcs.of(t), t
         gpi = gcs.of("GLOBAL_POSITION_INT")[-1]

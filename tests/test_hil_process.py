@@ -150,6 +150,9 @@ def test_gcs_link_arms_and_changes_heading(tmp_path):
         gcs.pump(20.0, until=lambda: gcs.of("HEARTBEAT"))
         hb = gcs.of("HEARTBEAT")
         assert hb and hb[-1].type == m2.MAV_TYPE_SUBMARINE and not hb[-1].base_mode & 128
+        # the simulation is running once position telemetry (from its ground truth) arrives;
+        # command only then, so that the log starts on the scenario's own reference
+        gcs.pump(20.0, until=lambda: any(g.lat != 0 for g in gcs.of("GLOBAL_POSITION_INT")))
         gcs.command(m2.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
         gcs.command(m2.MAV_CMD_CONDITION_YAW, 40.0, 5.0, 1.0, 0.0)        # absolute 40 deg
         gcs.command(m2.MAV_CMD_DO_SET_MODE, 1.0)                            # not supported
@@ -159,8 +162,6 @@ def test_gcs_link_arms_and_changes_heading(tmp_path):
         assert (m2.MAV_CMD_CONDITION_YAW, m2.MAV_RESULT_ACCEPTED) in acks
         assert (m2.MAV_CMD_DO_SET_MODE, m2.MAV_RESULT_UNSUPPORTED) in acks
         assert gcs.of("HEARTBEAT")[-1].base_mode & 128                     # armed
-        # position telemetry starts with the first ground-truth message from the simulator
-        gcs.pump(10.0, until=lambda: any(g.lat != 0 for g in gcs.of("GLOBAL_POSITION_INT")))
         for t in ("ATTITUDE", "GLOBAL_POSITION_INT", "VFR_HUD"):
             assert gcs.of(t), t
         gpi = gcs.of("GLOBAL_POSITION_INT")[-1]

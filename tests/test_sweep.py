@@ -127,7 +127,8 @@ def test_resume_refuses_a_foreign_csv(tmp_path):
 
 # --- backends -------------------------------------------------------------------------------
 
-SMALL = dict(controllers=["odrc", "lqr"], duration_s=5.0, hs="1:2:1", wave_dir="0:90:90", seeds=1)
+# wave directions off the bow and stern axis: the beam-component load vanishes at 0 and 180 deg
+SMALL = dict(controllers=["odrc", "lqr"], duration_s=5.0, hs="1:2:1", wave_dir="45:90:45", seeds=1)
 
 
 def _comparable(rows):

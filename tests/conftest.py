@@ -25,3 +25,18 @@ def paper_design():
 
     F, H = exosystem(PAPER_FREQS, PAPER_GAINS)
     return design_odrc(printed_model("signed"), np.eye(4), 5.0, F, H)
+
+
+def zigzag(angle: float, turn_sign: float):
+    """Open-loop zig-zag logic for plant tests: rudder +-angle, switched when the unwrapped
+    heading (times ``turn_sign``, the sign of the turn a positive rudder gives) passes +-angle."""
+    state = {"s": 1.0}
+
+    def logic(m):
+        h = turn_sign * m.psi_unwrapped
+        if state["s"] > 0 and h > angle:
+            state["s"] = -1.0
+        elif state["s"] < 0 and h < -angle:
+            state["s"] = 1.0
+        return state["s"] * angle
+    return logic

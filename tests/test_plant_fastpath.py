@@ -16,6 +16,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from conftest import zigzag
 from odrc.current import CurrentConfig
 from odrc.errors import ConfigError
 from odrc.model import HULL_MASS_KG, coefficient_model, printed_model
@@ -38,19 +39,6 @@ def gains(name):
     if name.startswith("printed"):
         return (12.0638, 16.0068)
     return tuple(froude_krylov_gains(np.array(FREQS), np.array([1.0, 0.6]), 5.0, 6.62))
-
-
-def zigzag(angle, turn_sign):
-    state = {"s": 1.0}
-
-    def logic(m):
-        h = turn_sign * m.psi_unwrapped
-        if state["s"] > 0 and h > angle:
-            state["s"] = -1.0
-        elif state["s"] < 0 and h < -angle:
-            state["s"] = 1.0
-        return state["s"] * angle
-    return logic
 
 
 def scenario(name, kind, integrator="rk4"):

@@ -15,6 +15,7 @@ import math
 import numpy as np
 import pytest
 
+from conftest import zigzag
 from odrc.current import CurrentConfig
 from odrc.model import coefficient_model, printed_model
 from odrc.plant import Plant, PlantConfig, WaveConfig, reference_trajectory
@@ -52,20 +53,6 @@ def run_and_reference(cfg: PlantConfig, logic, t_end: float = T_END, per_control
     t_fine, rudder_fine = np.array(t_fine), np.array(rudder_fine)
     ref = reference_trajectory(cfg, log["t"], lambda s: float(np.interp(s, t_fine, rudder_fine)))
     return log, ref, phases
-
-
-def zigzag(angle: float, turn_sign: float):
-    """10/10 zig-zag: rudder +-angle, switched when the heading passes +-angle."""
-    state = {"s": 1.0}
-
-    def logic(m):
-        h = turn_sign * m.psi_unwrapped
-        if state["s"] > 0 and h > angle:
-            state["s"] = -1.0
-        elif state["s"] < 0 and h < -angle:
-            state["s"] = 1.0
-        return state["s"] * angle
-    return logic
 
 
 MODELS = {"printed": printed_model("signed"), "coefficients": coefficient_model(reading="signed")}

@@ -43,27 +43,22 @@ def rudder_schedule(n_control: int) -> np.ndarray:
     return math.radians(20.0) * np.sin(0.05 * np.arange(n_control))
 
 
-def run_plant(config: PlantConfig, seconds: float, per_control: int) -> tuple[float, float]:
+def run_plant(config: PlantConfig, seconds: float, per_control: int, measure: bool = True) -> tuple[float, float]:
+    """Step the plant with a rudder schedule, reading a measurement each control period if ``measure``."""
     with Plant(config) as plant:
         n_control = int(round(seconds / (plant.dt * per_control)))
         cmds = rudder_schedule(n_control).tolist()
         t0 = time.monotonic()
         for c in cmds:
             plant.step(c, per_control)
-            plant.measurement()
+            if measure:
+                plant.measurement()
         wall = time.monotonic() - t0
         return plant.time, wall
 
 
 def run_plant_no_measure(config: PlantConfig, seconds: float, per_control: int) -> tuple[float, float]:
-    with Plant(config) as plant:
-        n_control = int(round(seconds / (plant.dt * per_control)))
-        cmds = rudder_schedule(n_control).tolist()
-        t0 = time.monotonic()
-        for c in cmds:
-            plant.step(c, per_control)
-        wall = time.monotonic() - t0
-        return plant.time, wall
+    return run_plant(config, seconds, per_control, measure=False)
 
 
 def run_bare(config: PlantConfig, seconds: float, per_control: int) -> tuple[float, float]:

@@ -26,12 +26,12 @@ psi_I = integral of psi_e (held by the controller), u = rudder angle.
 from __future__ import annotations
 
 import math
-from typing import Any, Mapping, Protocol, runtime_checkable
+from typing import Any, Callable, Mapping, Protocol, runtime_checkable
 
 import numpy as np
 
 from ..errors import ConfigError, check_range
-from .reference import ssa
+from .reference import as_reference, ssa
 
 #: Default rudder limit (rad): 35 deg, the usual mechanical stop of a spade rudder.
 DEFAULT_RUDDER_LIMIT_RAD = math.radians(35.0)
@@ -152,3 +152,36 @@ def as_gain_row(name: str, value: Any, n: int) -> np.ndarray:
     if arr.shape != (n,) or not np.all(np.isfinite(arr)):
         raise ConfigError(f"{name}: expected {n} finite gains, got shape {np.shape(value)}")
     return arr
+
+
+class HeadingFeedback:
+    """What the heading feedback laws (ODRC, LQR, PID) share.
+
+    The reference psi_ref(t), the rudder limit, a clock that must not run backwards, the
+    heading error psi_e and the anti-windup integral psi_I (:class:`HeadingIntegrator`).
+    Subclasses call :meth:`_init_heading` in their constructor, extend :meth:`reset` with
+    ``super().reset()`` and start ``update`` with :meth:`_tick`.
+    """
+
+    name: str
+
+    def _init_heading(self, reference: Any, rudder_limit_rad: float) -> None:
+        self.reference: Callable[[float], float] = as_reference(reference)
+        self.rudder_limit_rad = check_rudder_limit(rudder_limit_rad)
+        self._integrator = HeadingIntegrator()
+
+    def reset(self) -> None:
+        self._integrator.reset()
+        self._t: float | None = None
+
+    @property
+    def psi_I(self) -> float:
+        """The integral state (rad s)."""
+        return self._integrator.value
+
+    def _tick(self, t: float, meas: Any) -> tuple[float, float | None, float]:
+        """Check and store the time; returns (t, seconds since the last update or None, psi_e)."""
+        t = check_time(self.name, t, self._t)
+        h = None if self._t is None else t - self._t
+        self._t = t
+        return t, h, heading_error(self.reference(t), float(meas.psi))

@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
 from ..design import OdrcDesign, solve_riccati
-from .base import (DEFAULT_RUDDER_LIMIT_RAD, HeadingIntegrator, as_gain_row, check_rudder_limit,
-                   check_time, clip, heading_error)
-from .reference import as_reference
+from .base import DEFAULT_RUDDER_LIMIT_RAD, HeadingFeedback, as_gain_row, clip
 
 
 def reduced_gain(design: OdrcDesign) -> np.ndarray:
@@ -24,7 +22,7 @@ def reduced_gain(design: OdrcDesign) -> np.ndarray:
     return np.linalg.solve(design.R, B.reshape(1, -1) @ P3).reshape(-1)
 
 
-class LqrController:
+class LqrController(HeadingFeedback):
     """u = -K x with x = [v, r, psi_e, psi_I] and K = R^-1 B^T P of (20), clipped to the rudder limit.
 
     Parameters
@@ -45,31 +43,21 @@ class LqrController:
     def __init__(self, design: OdrcDesign, reference: Any = 0.0, *, integral: bool = True,
                  rudder_limit_rad: float = DEFAULT_RUDDER_LIMIT_RAD, name: str | None = None) -> None:
         self.design = design
-        self.reference: Callable[[float], float] = as_reference(reference)
         self.integral = bool(integral)
-        self.rudder_limit_rad = check_rudder_limit(rudder_limit_rad)
+        self._init_heading(reference, rudder_limit_rad)
         if self.integral:
             self.K = as_gain_row("design.K", design.K, 4)
         else:
             self.K = np.concatenate([reduced_gain(design), [0.0]])
         self.name = name or ("lqr" if self.integral else "lqr-nointegral")
-        self._integrator = HeadingIntegrator()
         self.reset()
 
     def reset(self) -> None:
-        self._integrator.reset()
-        self._t: float | None = None
+        super().reset()
         self.x = np.zeros(4)
 
-    @property
-    def psi_I(self) -> float:
-        """The integral state (rad s)."""
-        return self._integrator.value
-
     def update(self, t: float, meas: Any) -> float:
-        t = check_time(self.name, t, self._t)
-        self._t = t
-        e = heading_error(self.reference(t), float(meas.psi))
+        t, _, e = self._tick(t, meas)
         x = np.array([float(meas.v), float(meas.r), e, 0.0])
         u_rest = -float(self.K[:3] @ x[:3])
         if self.integral:

@@ -40,10 +40,8 @@ import numpy as np
 from ..approx import successive_approximation
 from ..design import OdrcDesign
 from ..errors import ConfigError, check_range
-from .base import (DEFAULT_RUDDER_LIMIT_RAD, HeadingIntegrator, as_gain_row, check_period, check_rudder_limit,
-                   check_time, clip, heading_error)
+from .base import DEFAULT_RUDDER_LIMIT_RAD, HeadingFeedback, as_gain_row, check_period, clip
 from .observer import DERIVATIVES, RUDDER_SIGNALS, ResidualDisturbance, WaveObserver, measured_acceleration
-from .reference import as_reference
 
 MODES: tuple[str, ...] = ("observer", "oracle")
 COMPENSATIONS: tuple[str, ...] = ("none", "receding")
@@ -112,7 +110,7 @@ class ReplanStats:
         return self.wall_s_total / self.replans if self.replans else 0.0
 
 
-class OdrcController:
+class OdrcController(HeadingFeedback):
     """ODRC heading controller u = -R^-1 B^T [P x + P_bar w_hat + g] (29).
 
     Parameters
@@ -173,7 +171,7 @@ class OdrcController:
         if isinstance(max_iterations, bool) or not isinstance(max_iterations, (int, np.integer)) or max_iterations < 1:
             raise ConfigError(f"odrc.max_iterations = {max_iterations!r}: expected an integer >= 1")
         self.design = design
-        self.reference: Callable[[float], float] = as_reference(reference)
+        self._init_heading(reference, rudder_limit_rad)
         self.dt = check_period("odrc.dt", dt)
         self.mode = mode
         self.wave_state = wave_state
@@ -185,22 +183,19 @@ class OdrcController:
         self.max_iterations = int(max_iterations)
         self.derivative = derivative
         self.rudder_signal = rudder_signal
-        self.rudder_limit_rad = check_rudder_limit(rudder_limit_rad)
         self.name = name or ("odrc" if mode == "observer" else "odrc-oracle")
         self.K = as_gain_row("design.K", design.K, 4)
         self.nw = design.F.shape[0]
         self.Kw = as_gain_row("design.Kw", design.Kw, self.nw)
         self._BtR = np.linalg.solve(design.R, design.model.B.reshape(1, -1))[0]  # R^-1 B^T
-        self._integrator = HeadingIntegrator()
         self._residual = ResidualDisturbance(design.model)
         self._observer = WaveObserver(design.F, design.H, design.L, self.dt)
         self.reset()
 
     # -- state ------------------------------------------------------------------------------
     def reset(self) -> None:
-        self._integrator.reset()
+        super().reset()
         self._observer.reset()
-        self._t: float | None = None
         self._prev: tuple[float, float, float] | None = None   # (v, r, rudder) at the last update
         self._prev_d: float | None = None                      # d at the last update (measured accel.)
         self.w_hat = np.zeros(self.nw)
@@ -210,11 +205,6 @@ class OdrcController:
         self._plan_t: float | None = None
         self._plan_grid = np.zeros(1)
         self._plan_gB = np.zeros(1)
-
-    @property
-    def psi_I(self) -> float:
-        """The integral state (rad s)."""
-        return self._integrator.value
 
     # -- wave state ---------------------------------------------------------------------------
     def _oracle(self) -> np.ndarray:
@@ -269,11 +259,8 @@ class OdrcController:
 
     # -- law ------------------------------------------------------------------------------------
     def update(self, t: float, meas: Any) -> float:
-        t = check_time(self.name, t, self._t)
-        h = None if self._t is None else t - self._t
-        self._t = t
+        t, h, e = self._tick(t, meas)
         w = self._oracle() if self.mode == "oracle" else self._observe(h, meas)
-        e = heading_error(self.reference(t), float(meas.psi))
         x = np.array([float(meas.v), float(meas.r), e, 0.0])
         u_rest = -float(self.K[:3] @ x[:3]) - float(self.Kw @ w)
         x[3] = self._integrator.update(t, e, u_rest - self._g_term(t), -float(self.K[3]), self.rudder_limit_rad)

@@ -34,14 +34,13 @@ Either way the gains follow the sign of K_n, so no sign is assumed; the closed l
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
 from ..errors import ConfigError, DesignError, check_range
 from ..model import SwayYawModel
-from .base import DEFAULT_RUDDER_LIMIT_RAD, HeadingIntegrator, check_rudder_limit, check_time, clip, heading_error
-from .reference import as_reference
+from .base import DEFAULT_RUDDER_LIMIT_RAD, HeadingFeedback, clip
 
 PID_METHODS: tuple[str, ...] = ("exact", "nomoto1")
 #: Default closed-loop natural frequency (rad/s) and damping of the dominant pole pair.
@@ -131,7 +130,7 @@ def pid_gains(model: SwayYawModel, natural_frequency_rad_s: float = PID_NATURAL_
     return PidGains(float(Kp), float(Ki), float(Kd), poles)
 
 
-class PidController:
+class PidController(HeadingFeedback):
     """PID heading autopilot u = Kp psi_e + Ki psi_I - Kd r, clipped to the rudder limit.
 
     Parameters
@@ -154,26 +153,13 @@ class PidController:
                  gains: PidGains | None = None, rudder_limit_rad: float = DEFAULT_RUDDER_LIMIT_RAD,
                  name: str = "pid") -> None:
         self.gains = gains or pid_gains(model, natural_frequency_rad_s, damping, integral_ratio, method)
-        self.reference: Callable[[float], float] = as_reference(reference)
-        self.rudder_limit_rad = check_rudder_limit(rudder_limit_rad)
         self.name = name
-        self._integrator = HeadingIntegrator()
+        self._init_heading(reference, rudder_limit_rad)
         self.reset()
 
-    def reset(self) -> None:
-        self._integrator.reset()
-        self._t: float | None = None
-
-    @property
-    def psi_I(self) -> float:
-        """The integral state (rad s)."""
-        return self._integrator.value
-
     def update(self, t: float, meas: Any) -> float:
-        t = check_time(self.name, t, self._t)
-        self._t = t
+        t, _, e = self._tick(t, meas)
         g = self.gains
-        e = heading_error(self.reference(t), float(meas.psi))
         u_rest = g.Kp * e - g.Kd * float(meas.r)
         psi_I = self._integrator.update(t, e, u_rest, g.Ki, self.rudder_limit_rad)
         return clip(u_rest + g.Ki * psi_I, self.rudder_limit_rad)

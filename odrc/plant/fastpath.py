@@ -152,21 +152,19 @@ def _build(slot_addr: int):
     from numba import carray, cfunc, types
     from numba.core.extending import intrinsic
 
-    @intrinsic
-    def f64p(typingctx, addr):
-        sig = types.CPointer(types.float64)(addr)
+    def pointer_from_int(dtype):
+        """An intrinsic that reads an integer address as a pointer to ``dtype``."""
+        @intrinsic
+        def cast(typingctx, addr):
+            sig = types.CPointer(dtype)(addr)
 
-        def codegen(context, builder, signature, args):
-            return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
-        return sig, codegen
+            def codegen(context, builder, signature, args):
+                return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
+            return sig, codegen
+        return cast
 
-    @intrinsic
-    def i64p(typingctx, addr):
-        sig = types.CPointer(types.int64)(addr)
-
-        def codegen(context, builder, signature, args):
-            return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
-        return sig, codegen
+    f64p = pointer_from_int(types.float64)
+    i64p = pointer_from_int(types.int64)
 
     @intrinsic
     def ptr_int(typingctx, ptr):

@@ -68,7 +68,11 @@ def test_sigterm_on_odrc_run_mavlink_keeps_the_logs(tmp_path):
     assert m["autopilot_exit_code"] == 0                             # the child saw the link close and left
     assert "sensor messages answered" in (out / "autopilot.log").read_text()
     types = _read_tlog(out / "link.tlog")
-    assert types["HIL_SENSOR"] >= 10 * 100 and types["HIL_ACTUATOR_CONTROLS"] >= 10 * 100 - 1
+    # a row every 10 physics steps (k = 0, 10, ...) and the stop lands between two steps, so the
+    # n rows saw between 10 (n - 1) + 1 and 10 n sensor messages, each answered but maybe the last
+    n = m["rows"]
+    assert 10 * (n - 1) + 1 <= types["HIL_SENSOR"] <= 10 * n, (types, n)
+    assert types["HIL_SENSOR"] - 1 <= types["HIL_ACTUATOR_CONTROLS"] <= types["HIL_SENSOR"], (types, n)
     assert list(out.glob("*.png"))
 
 

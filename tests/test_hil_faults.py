@@ -56,6 +56,22 @@ def _serve(client, n, on_step=None, steer=STEER):
             client.send_bytes(data)
 
 
+def _wait_logged_disconnect(log_path, timeout_s: float = 30.0) -> None:
+    """Wait until the newest complete row of the bridge's log shows no peer connected."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            lines = log_path.read_text().split("\n")[:-1]     # the last piece may be a half-written row
+        except OSError:
+            lines = []
+        if len(lines) >= 2:
+            col = lines[0].split(",").index("peer_connected")
+            if float(lines[-1].split(",")[col]) == 0.0:
+                return
+        time.sleep(0.01)
+    raise AssertionError("the bridge never logged the disconnect")
+
+
 def test_corrupt_frames_bad_values_and_odd_messages(tmp_path):
 
     def script(port, bridge):
@@ -120,10 +136,12 @@ def test_silent_peer_disconnect_and_px4_restart(tmp_path):
         silent = RawClient(port)                      # connects and says nothing
         time.sleep(0.3)
         silent.close()
+        _wait_logged_disconnect(tmp_path / "log.csv")  # (else, on a busy machine, b replaces it)
         b = RawClient(port)
         _serve(b, 60)                                # lockstep for 60 steps ...
         b.close()                                    # ... then PX4 dies mid-run
         time.sleep(0.2)
+        _wait_logged_disconnect(tmp_path / "log.csv")
         c = RawClient(port)                          # and a new PX4 connects
         _serve(c, 10_000)
         c.close()

@@ -9,12 +9,17 @@ Measured, each the best of ``--repeat`` runs, one after the other on this machin
 * bridged, ``--state truth`` and ``--state estimated``: :func:`hil.cli.run_mavlink`, i.e. the
   bridge in this process and ``python -m hil autopilot`` in a second one, over loopback TCP
   with ``TCP_NODELAY``, strict lockstep (one HIL_SENSOR -> one HIL_ACTUATOR_CONTROLS per
-  4 ms physics step).  Round trips/s = answered steps / wall time of the run (all of it:
-  physics, sensor synthesis, logging and both processes' MAVLink work);
+  4 ms physics step), both on one CPU (``autopilot_cpu="same"``, the default).  Round
+  trips/s = answered steps / wall time of the run (all of it: physics, sensor synthesis,
+  logging and both processes' MAVLink work);
+* bridged truth with ``autopilot_cpu="any"`` (the OS places the two processes): what the
+  shared CPU buys;
 * baseline: a bare TCP ping-pong of HIL_SENSOR-sized and HIL_ACTUATOR_CONTROLS-sized
-  packets between two processes (no MAVLink, no physics): the ceiling of the transport.
+  packets between two processes (no MAVLink, no physics): the ceiling of the transport,
+  free and with both processes on one CPU.
 
-Prints the numbers and the ratios bridged / in-process and round trips / the 2,000/s goal.
+Prints the numbers and the ratios bridged / in-process, round trips / the 2,000/s goal, and
+same CPU / any CPU.
 The machine's load average is printed too: on a shared machine the numbers move with it.
 """
 
@@ -33,8 +38,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 GOAL_RT_S = 2000.0
 
 
-def ping_pong(n: int = 20000) -> float:
+def ping_pong(n: int = 20000, one_cpu: bool = False) -> float:
     """Round trips/s of a bare TCP ping-pong (77-byte / 93-byte packets) between two processes."""
+    from hil.placement import shared_cpu
+
+    with shared_cpu(one_cpu):            # the forked child inherits the mask
+        return _ping_pong(n)
+
+
+def _ping_pong(n: int) -> float:
     srv = socket.socket()
     srv.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
     srv.bind(("127.0.0.1", 0))
@@ -87,24 +99,29 @@ def main(argv=None) -> int:
             m = {"rtf": r.metrics["rtf"], "rt_s": None}
             if "in-process" not in best or m["rtf"] > best["in-process"]["rtf"]:
                 best["in-process"] = m
-            for state in ("truth", "estimated"):
+            for state, cpu in (("truth", "same"), ("estimated", "same"), ("truth", "any")):
                 devnull = open(os.devnull, "w")
-                h = run_mavlink(sc, state=state, duration_s=args.seconds, out_dir=Path(tmp) / f"{state}{i}",
-                                plots=False, progress=False, spin_us=args.spin_us, stream=devnull)
+                h = run_mavlink(sc, state=state, duration_s=args.seconds, out_dir=Path(tmp) / f"{state}-{cpu}{i}",
+                                plots=False, progress=False, spin_us=args.spin_us, autopilot_cpu=cpu,
+                                stream=devnull)
                 devnull.close()
                 m = {"rtf": h.metrics["rtf"], "rt_s": h.metrics["round_trips_per_s"],
                      "timeouts": h.metrics["faults"]["lockstep_timeouts"]}
-                key = f"bridged {state}"
+                key = f"bridged {state}" + (", any CPU" if cpu == "any" else "")
                 if key not in best or m["rt_s"] > best[key]["rt_s"]:
                     best[key] = m
         pp = max(ping_pong() for _ in range(args.repeat))
+        pp_one = max(ping_pong(one_cpu=True) for _ in range(args.repeat))
     base = best["in-process"]["rtf"]
-    print(f"{'run':<20} {'round trips/s':>14} {'RTF':>9} {'RTF / in-process':>17} {'rt/s / 2000':>12}")
+    print(f"{'run':<24} {'round trips/s':>14} {'RTF':>9} {'RTF / in-process':>17} {'rt/s / 2000':>12}")
     for key, m in best.items():
         rt = "" if m["rt_s"] is None else f"{m['rt_s']:.0f}"
         goal = "" if m["rt_s"] is None else f"{m['rt_s'] / GOAL_RT_S:.2f}"
-        print(f"{key:<20} {rt:>14} {m['rtf']:>9.2f} {m['rtf'] / base:>17.3f} {goal:>12}")
-    print(f"{'bare TCP ping-pong':<20} {pp:>14.0f} {'':>9} {'':>17} {pp / GOAL_RT_S:>12.2f}")
+        print(f"{key:<24} {rt:>14} {m['rtf']:>9.2f} {m['rtf'] / base:>17.3f} {goal:>12}")
+    print(f"{'bare TCP ping-pong':<24} {pp:>14.0f} {'':>9} {'':>17} {pp / GOAL_RT_S:>12.2f}")
+    print(f"{'  same, one CPU':<24} {pp_one:>14.0f} {'':>9} {'':>17} {pp_one / GOAL_RT_S:>12.2f}")
+    same, free = best["bridged truth"]["rt_s"], best["bridged truth, any CPU"]["rt_s"]
+    print(f"one CPU / any CPU: bridged truth x{same / free:.2f}, bare ping-pong x{pp_one / pp:.2f}")
     print("lockstep timeouts: " + ", ".join(f"{k} {m.get('timeouts', 0)}" for k, m in best.items() if m["rt_s"]))
     return 0
 

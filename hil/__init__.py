@@ -11,5 +11,6 @@ Modules
 ``hil.estimator``  heading and sway estimation from sensor messages only
 ``hil.gcs``        the autopilot's ground-station link (UDP)
 ``hil.link``       the MAVLink link over our own sockets: counters, signing, .tlog
+``hil.placement``  one CPU for the bridge and our autopilot in strict lockstep
 ``hil.testing``    test doubles: a fake PX4, a raw client, a bridge thread
 """

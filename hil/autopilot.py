@@ -36,6 +36,7 @@ PX4; the bridge applies the inverse.
 from __future__ import annotations
 
 import math
+import os
 import select
 import socket
 import sys
@@ -314,6 +315,8 @@ class MavlinkAutopilot:
                                        current_heading=lambda: self.telemetry.psi)
                     self._say(f"ground station link: udp {self.gcs.address[0]}:{self.gcs.address[1]} -> "
                               f"{cfg.gcs[0]}:{cfg.gcs[1]}")
+                if hasattr(os, "sched_getaffinity"):
+                    self._say(f"running on CPUs {sorted(os.sched_getaffinity(0))}")
                 sock = self.connect()
                 mav = new_mavlink(cfg.system_id, cfg.component_id, signing_key=cfg.signing_key,
                                   link_id=LINK_ID_AUTOPILOT)

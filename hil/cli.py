@@ -23,6 +23,8 @@ from typing import Any, Sequence, TextIO
 
 from odrc.errors import ConfigError
 
+from .placement import check_autopilot_cpu, shared_cpu
+
 DEFAULT_LISTEN = "tcp:127.0.0.1:4560"
 DEFAULT_GCS = "udp:127.0.0.1:14550"
 
@@ -276,7 +278,7 @@ def run_mavlink(scenario, *, state: str = "truth", duration_s: float | None = No
                 seed: int | None = None, plots: bool = True, progress: bool | None = None,
                 controller: str | None = None, lockstep: str = "strict", signing_key_file: str | None = None,
                 noise_scale: float = 1.0, gcs: str | None = None, strict_timeout_s: float = 5.0,
-                spin_us: float = 0.0, stream: TextIO | None = None):
+                spin_us: float = 0.0, autopilot_cpu: str = "same", stream: TextIO | None = None):
     """Run ``scenario`` with our autopilot in a second process over MAVLink (``odrc run --controller mavlink``).
 
     Starts the bridge in this process on a free loopback port (strict lockstep by default),
@@ -295,6 +297,11 @@ def run_mavlink(scenario, *, state: str = "truth", duration_s: float | None = No
         Default the scenario's ``run.controller`` if it is one of these, else ``odrc``.
     gcs : "udp:HOST:PORT", optional
         Ground-station link of the autopilot (default none).
+    autopilot_cpu : "same" | "any"
+        ``same``: the bridge (this thread) and the autopilot share one CPU for the run
+        (:func:`hil.placement.shared_cpu`; strict lockstep alternates, and a cross-CPU
+        hand-off is slow on VMs); ``any``: leave placement to the OS.  metrics.json records
+        ``autopilot_cpu`` and the ``cpu`` used (null for none).
 
     Returns
     -------
@@ -309,6 +316,7 @@ def run_mavlink(scenario, *, state: str = "truth", duration_s: float | None = No
 
     if state not in STATES:
         raise ConfigError(f"--state = {state!r}: expected one of {', '.join(STATES)}")
+    check_autopilot_cpu(autopilot_cpu)
     name = controller or scenario.sections["run"]["controller"]
     if name not in AUTOPILOT_CONTROLLERS:
         if controller is not None:
@@ -338,10 +346,12 @@ def run_mavlink(scenario, *, state: str = "truth", duration_s: float | None = No
         child["proc"] = subprocess.Popen(cmd, stdout=log_fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                          env=env)
 
+    cpu = None
     try:
-        result = run_bridge(scenario, cfg, duration_s=duration_s, out_dir=out, seed=seed, plots=plots,
-                            progress=progress, controller_label=f"mavlink-{name}-{state}", on_open=start_autopilot,
-                            stream=stream)
+        with shared_cpu(autopilot_cpu == "same") as cpu:     # the child inherits the mask at fork
+            result = run_bridge(scenario, cfg, duration_s=duration_s, out_dir=out, seed=seed, plots=plots,
+                                progress=progress, controller_label=f"mavlink-{name}-{state}",
+                                on_open=start_autopilot, stream=stream)
     finally:
         proc = child.get("proc")
         if proc is not None:
@@ -358,24 +368,26 @@ def run_mavlink(scenario, *, state: str = "truth", duration_s: float | None = No
                 proc.terminate()
                 proc.wait()
         log_fh.close()
-    code = _append_child_status(out, child.get("proc"))
-    if code is not None:
-        result.metrics["autopilot_exit_code"] = code
+    proc = child.get("proc")
+    extra = {"autopilot_cpu": autopilot_cpu, "cpu": cpu}
+    if proc is not None:
+        extra["autopilot_exit_code"] = proc.returncode
+    _append_metrics(out, extra)
+    result.metrics.update(extra)
     return result
 
 
-def _append_child_status(out: Path, proc) -> int | None:
-    """Record the autopilot's exit code in metrics.json; returns it."""
+def _append_metrics(out: Path, extra: dict[str, Any]) -> None:
+    """Add ``extra`` (the autopilot's exit code, its placement) to metrics.json, if it was written."""
     path = out / "metrics.json"
-    if proc is None or not path.exists():
-        return None
+    if not path.exists():
+        return
     try:
         m = json.loads(path.read_text(encoding="utf-8"))
-        m["autopilot_exit_code"] = proc.returncode
+        m.update(extra)
         path.write_text(json.dumps(m, indent=2, sort_keys=True) + "\n", encoding="utf-8")
     except (OSError, ValueError):
         pass
-    return proc.returncode
 
 
 def main(argv: Sequence[str] | None = None) -> int:

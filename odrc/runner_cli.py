@@ -24,6 +24,9 @@ def add_run_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default=None, metavar="DIR", help="output folder (default runs/<scenario>-<time>)")
     p.add_argument("--state", choices=("truth", "estimated"), default="truth",
                    help="with --controller mavlink: what the autopilot sees")
+    p.add_argument("--autopilot-cpu", choices=("same", "any"), default="same",
+                   help="with --controller mavlink: same = the autopilot shares the bridge's CPU (strict "
+                        "lockstep alternates; about 2x the round trips on a VM), any = the OS decides")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     p.add_argument("--quiet", action="store_true", help="no progress and no summary")
     p.set_defaults(handler=_run)
@@ -60,7 +63,8 @@ def _run(args: argparse.Namespace) -> int:
         except ImportError as exc:
             raise ConfigError(f"--controller mavlink: the MAVLink bridge is not available ({exc})") from None
         result = run_mavlink(sc, state=args.state, duration_s=args.duration, out_dir=args.out, seed=args.seed,
-                             plots=not args.no_plots, progress=None if not args.quiet else False)
+                             plots=not args.no_plots, progress=None if not args.quiet else False,
+                             autopilot_cpu=args.autopilot_cpu)
     else:
         result = run_scenario(sc, controller=controller, duration_s=args.duration, seed=args.seed,
                               out_dir=args.out, plots=not args.no_plots,

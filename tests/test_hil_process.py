@@ -66,7 +66,11 @@ def test_sigterm_on_odrc_run_mavlink_keeps_the_logs(tmp_path):
     assert rows["t"].size == m["rows"] >= 100
     np.testing.assert_allclose(np.diff(rows["t"]), 0.04)            # nothing lost, nothing repeated
     assert m["autopilot_exit_code"] == 0                             # the child saw the link close and left
-    assert "sensor messages answered" in (out / "autopilot.log").read_text()
+    ap_log = (out / "autopilot.log").read_text()
+    assert "sensor messages answered" in ap_log
+    assert m["autopilot_cpu"] == "same"                              # the default: one CPU for both
+    if hasattr(os, "sched_getaffinity"):
+        assert f"running on CPUs [{m['cpu']}]" in ap_log
     types = _read_tlog(out / "link.tlog")
     # a row every 10 physics steps (k = 0, 10, ...) and the stop lands between two steps, so the
     # n rows saw between 10 (n - 1) + 1 and 10 n sensor messages, each answered but maybe the last

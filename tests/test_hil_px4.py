@@ -2,6 +2,7 @@
 the hull onto a new heading through the bridge, over real sockets on 127.0.0.1."""
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -23,6 +24,9 @@ def px4_run(tmp_path_factory):
     port = free_tcp_port()
     px4 = FakePx4(port, psi_ref_rad=TARGET, kp=2.0)
     px4.start()                    # before the bridge listens: PX4 retries its connect
+    deadline = time.monotonic() + 10.0
+    while px4.log.connect_attempts < 2 and time.monotonic() < deadline:
+        time.sleep(0.001)          # let it be refused at least once, however busy the machine
     cfg = BridgeConfig(port=port, lockstep="bounded", speed_factor=math.inf, connect_timeout_s=30.0)
     bridge = BridgeThread(sc, cfg, duration_s=40.0, out_dir=out, plots=True)
     bridge.start()

@@ -1,0 +1,55 @@
+"""Where the bridge and our autopilot run: one CPU for both, for strict lockstep.
+
+In strict lockstep the two processes never compute at the same time: the bridge sends
+HIL_SENSOR and sleeps until the autopilot answers, and the autopilot sleeps until the next
+HIL_SENSOR.  One CPU is therefore enough, and sharing it makes each hand-off a plain context
+switch.  On two CPUs every hand-off is a cross-CPU wake-up (an inter-processor interrupt),
+which is slow on virtual machines: on the 2-CPU VM this was measured on, sharing one CPU
+doubled the strict round trips per second (``bench/hil_speed.py``).
+
+Linux only (``os.sched_setaffinity``); elsewhere :func:`shared_cpu` changes nothing.
+"""
+
+from __future__ import annotations
+
+import os
+from contextlib import contextmanager
+from typing import Iterator
+
+from odrc.errors import ConfigError
+
+#: ``same``: the autopilot runs on the bridge's CPU; ``any``: wherever the OS puts it.
+AUTOPILOT_CPU_CHOICES = ("same", "any")
+
+
+def check_autopilot_cpu(choice: str) -> str:
+    """``choice`` if it is one of :data:`AUTOPILOT_CPU_CHOICES`, else a one-line ConfigError."""
+    if choice not in AUTOPILOT_CPU_CHOICES:
+        raise ConfigError(f"autopilot_cpu = {choice!r}: expected one of {', '.join(AUTOPILOT_CPU_CHOICES)}")
+    return choice
+
+
+@contextmanager
+def shared_cpu(enabled: bool = True) -> Iterator[int | None]:
+    """Run the calling thread, and every process it starts meanwhile, on one CPU.
+
+    The CPU is the highest-numbered one the thread may use now (CPU 0 tends to take more
+    interrupts).  A child process inherits the mask at ``fork``; the calling thread gets its
+    old mask back on exit.
+
+    Yields
+    ------
+    int or None
+        The CPU, or None when nothing was changed (``enabled`` false, or no
+        ``sched_setaffinity`` on this OS).
+    """
+    if not enabled or not hasattr(os, "sched_setaffinity"):
+        yield None
+        return
+    before = os.sched_getaffinity(0)      # pid 0 = the calling thread
+    cpu = max(before)
+    os.sched_setaffinity(0, {cpu})
+    try:
+        yield cpu
+    finally:
+        os.sched_setaffinity(0, before)

@@ -301,7 +301,7 @@ def run_mavlink(scenario, *, state: str = "truth", duration_s: float | None = No
         ``same``: the bridge (this thread) and the autopilot share one CPU for the run
         (:func:`hil.placement.shared_cpu`; strict lockstep alternates, and a cross-CPU
         hand-off is slow on VMs); ``any``: leave placement to the OS.  metrics.json records
-        ``autopilot_cpu`` and the ``cpu`` used (null for none).
+        ``autopilot_cpu`` and the ``shared_cpu`` used (null for none).
 
     Returns
     -------
@@ -369,7 +369,7 @@ def run_mavlink(scenario, *, state: str = "truth", duration_s: float | None = No
                 proc.wait()
         log_fh.close()
     proc = child.get("proc")
-    extra = {"autopilot_cpu": autopilot_cpu, "cpu": cpu}
+    extra = {"autopilot_cpu": autopilot_cpu, "shared_cpu": cpu}
     if proc is not None:
         extra["autopilot_exit_code"] = proc.returncode
     _append_metrics(out, extra)

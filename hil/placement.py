@@ -13,8 +13,9 @@ Linux only (``os.sched_setaffinity``); elsewhere :func:`shared_cpu` changes noth
 from __future__ import annotations
 
 import os
+import time
 from contextlib import contextmanager
-from typing import Iterator
+from typing import Iterable, Iterator
 
 from odrc.errors import ConfigError
 
@@ -29,13 +30,43 @@ def check_autopilot_cpu(choice: str) -> str:
     return choice
 
 
+def _idle_ticks() -> dict[int, int]:
+    """Idle + iowait clock ticks per CPU since boot, from /proc/stat ({} where unreadable)."""
+    ticks = {}
+    try:
+        with open("/proc/stat", encoding="ascii") as fh:
+            for line in fh:
+                name, *fields = line.split()
+                if name.startswith("cpu") and name[3:].isdigit() and len(fields) >= 5:
+                    ticks[int(name[3:])] = int(fields[3]) + int(fields[4])
+    except (OSError, ValueError):
+        return {}
+    return ticks
+
+
+def idlest_cpu(allowed: Iterable[int], window_s: float = 0.1) -> int:
+    """The CPU of ``allowed`` that was idle longest over the next ``window_s`` seconds.
+
+    Ties, and machines without /proc/stat, go to the highest-numbered CPU (CPU 0 tends to
+    take more interrupts).
+    """
+    cpus = sorted(allowed)
+    if len(cpus) == 1:
+        return cpus[0]
+    before = _idle_ticks()
+    time.sleep(window_s)
+    after = _idle_ticks()
+    return max(cpus, key=lambda c: (after.get(c, 0) - before.get(c, 0), c))
+
+
 @contextmanager
 def shared_cpu(enabled: bool = True) -> Iterator[int | None]:
     """Run the calling thread, and every process it starts meanwhile, on one CPU.
 
-    The CPU is the highest-numbered one the thread may use now (CPU 0 tends to take more
-    interrupts).  A child process inherits the mask at ``fork``; the calling thread gets its
-    old mask back on exit.
+    The CPU is the idlest of those the thread may use (:func:`idlest_cpu`, 0.1 s of
+    /proc/stat), so that a CPU already busy with other work is avoided; the pinning is for
+    the whole run and does not follow load that starts later.  A child process inherits the
+    mask at ``fork``; the calling thread gets its old mask back on exit.
 
     Yields
     ------
@@ -47,7 +78,7 @@ def shared_cpu(enabled: bool = True) -> Iterator[int | None]:
         yield None
         return
     before = os.sched_getaffinity(0)      # pid 0 = the calling thread
-    cpu = max(before)
+    cpu = idlest_cpu(before)
     os.sched_setaffinity(0, {cpu})
     try:
         yield cpu

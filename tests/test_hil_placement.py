@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from hil.placement import check_autopilot_cpu, shared_cpu
+from hil.placement import check_autopilot_cpu, idlest_cpu, shared_cpu
 from odrc.errors import ConfigError
 
 linux_only = pytest.mark.skipif(not hasattr(os, "sched_setaffinity"), reason="needs os.sched_setaffinity")
@@ -18,7 +18,7 @@ CHILD_MASK = "import os; print(sorted(os.sched_getaffinity(0)))"
 def test_shared_cpu_pins_this_thread_and_its_children_then_restores():
     before = os.sched_getaffinity(0)
     with shared_cpu() as cpu:
-        assert cpu == max(before)
+        assert cpu in before
         assert os.sched_getaffinity(0) == {cpu}
         out = subprocess.run([sys.executable, "-c", CHILD_MASK], capture_output=True, text=True, check=True).stdout
         assert out.strip() == f"[{cpu}]"                   # inherited at fork
@@ -57,3 +57,22 @@ def test_cli_refuses_a_bad_choice_before_writing_anything(tmp_path):
     assert p.returncode == 2
     assert "--autopilot-cpu" in p.stderr and "'both'" in p.stderr
     assert not out.exists()
+
+
+HOG = "import os, sys; os.sched_setaffinity(0, {int(sys.argv[1])}); print('ready', flush=True)\nwhile True: pass"
+
+
+@linux_only
+def test_idlest_cpu_avoids_a_cpu_kept_busy():
+    allowed = sorted(os.sched_getaffinity(0))
+    if len(allowed) == 1:
+        assert idlest_cpu(allowed) == allowed[0]
+        return
+    for busy in allowed[:2]:
+        hog = subprocess.Popen([sys.executable, "-c", HOG, str(busy)], stdout=subprocess.PIPE, text=True)
+        try:
+            assert hog.stdout.readline().strip() == "ready"
+            assert idlest_cpu(allowed, window_s=0.3) != busy
+        finally:
+            hog.kill()
+            hog.wait()

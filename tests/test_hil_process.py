@@ -70,7 +70,7 @@ def test_sigterm_on_odrc_run_mavlink_keeps_the_logs(tmp_path):
     assert "sensor messages answered" in ap_log
     assert m["autopilot_cpu"] == "same"                              # the default: one CPU for both
     if hasattr(os, "sched_getaffinity"):
-        assert f"running on CPUs [{m['cpu']}]" in ap_log
+        assert f"running on CPUs [{m['shared_cpu']}]" in ap_log
     types = _read_tlog(out / "link.tlog")
     # a row every 10 physics steps (k = 0, 10, ...) and the stop lands between two steps, so the
     # n rows saw between 10 (n - 1) + 1 and 10 n sensor messages, each answered but maybe the last

@@ -99,7 +99,10 @@ def main(argv=None) -> int:
             m = {"rtf": r.metrics["rtf"], "rt_s": None}
             if "in-process" not in best or m["rtf"] > best["in-process"]["rtf"]:
                 best["in-process"] = m
-            for state, cpu in (("truth", "same"), ("estimated", "same"), ("truth", "any")):
+            # a busy-polling side would hold the one CPU its peer needs: with --spin-us, any CPU only
+            runs = (("truth", "same"), ("estimated", "same"), ("truth", "any")) if args.spin_us == 0 else \
+                (("truth", "any"), ("estimated", "any"))
+            for state, cpu in runs:
                 devnull = open(os.devnull, "w")
                 h = run_mavlink(sc, state=state, duration_s=args.seconds, out_dir=Path(tmp) / f"{state}-{cpu}{i}",
                                 plots=False, progress=False, spin_us=args.spin_us, autopilot_cpu=cpu,
@@ -120,8 +123,9 @@ def main(argv=None) -> int:
         print(f"{key:<24} {rt:>14} {m['rtf']:>9.2f} {m['rtf'] / base:>17.3f} {goal:>12}")
     print(f"{'bare TCP ping-pong':<24} {pp:>14.0f} {'':>9} {'':>17} {pp / GOAL_RT_S:>12.2f}")
     print(f"{'  same, one CPU':<24} {pp_one:>14.0f} {'':>9} {'':>17} {pp_one / GOAL_RT_S:>12.2f}")
-    same, free = best["bridged truth"]["rt_s"], best["bridged truth, any CPU"]["rt_s"]
-    print(f"one CPU / any CPU: bridged truth x{same / free:.2f}, bare ping-pong x{pp_one / pp:.2f}")
+    if "bridged truth" in best:
+        same, free = best["bridged truth"]["rt_s"], best["bridged truth, any CPU"]["rt_s"]
+        print(f"one CPU / any CPU: bridged truth x{same / free:.2f}, bare ping-pong x{pp_one / pp:.2f}")
     print("lockstep timeouts: " + ", ".join(f"{k} {m.get('timeouts', 0)}" for k, m in best.items() if m["rt_s"]))
     return 0
 

@@ -301,7 +301,8 @@ def run_mavlink(scenario, *, state: str = "truth", duration_s: float | None = No
         ``same``: the bridge (this thread) and the autopilot share one CPU for the run
         (:func:`hil.placement.shared_cpu`; strict lockstep alternates, and a cross-CPU
         hand-off is slow on VMs); ``any``: leave placement to the OS.  metrics.json records
-        ``autopilot_cpu`` and the ``shared_cpu`` used (null for none).
+        ``autopilot_cpu`` and the ``shared_cpu`` used (null for none).  ``same`` needs
+        ``spin_us = 0``: a busy-polling side would hold the CPU its peer needs.
 
     Returns
     -------
@@ -317,6 +318,9 @@ def run_mavlink(scenario, *, state: str = "truth", duration_s: float | None = No
     if state not in STATES:
         raise ConfigError(f"--state = {state!r}: expected one of {', '.join(STATES)}")
     check_autopilot_cpu(autopilot_cpu)
+    if spin_us > 0 and autopilot_cpu == "same":
+        raise ConfigError(f"spin_us = {spin_us:g} with autopilot_cpu = 'same': a busy-polling side would hold the "
+                          f"CPU its peer needs; expected spin_us = 0, or autopilot_cpu = 'any'")
     name = controller or scenario.sections["run"]["controller"]
     if name not in AUTOPILOT_CONTROLLERS:
         if controller is not None:

@@ -47,16 +47,19 @@ def _idle_ticks() -> dict[int, int]:
 def idlest_cpu(allowed: Iterable[int], window_s: float = 0.1) -> int:
     """The CPU of ``allowed`` that was idle longest over the next ``window_s`` seconds.
 
-    Ties, and machines without /proc/stat, go to the highest-numbered CPU (CPU 0 tends to
-    take more interrupts).
+    Ties (an idle machine, or 10 ms ticks too coarse to tell) are broken by the process id,
+    so that two runs started together spread over the CPUs.  Without /proc/stat the answer
+    comes at once, by the same rule; a CPU missing from it counts as never idle.
     """
     cpus = sorted(allowed)
     if len(cpus) == 1:
         return cpus[0]
     before = _idle_ticks()
-    time.sleep(window_s)
-    after = _idle_ticks()
-    return max(cpus, key=lambda c: (after.get(c, 0) - before.get(c, 0), c))
+    if before:
+        time.sleep(window_s)
+    after = _idle_ticks() if before else {}
+    pid, n = os.getpid(), len(cpus)
+    return max(cpus, key=lambda c: (after.get(c, 0) - before.get(c, 0), (cpus.index(c) + pid) % n))
 
 
 @contextmanager
@@ -66,21 +69,31 @@ def shared_cpu(enabled: bool = True) -> Iterator[int | None]:
     The CPU is the idlest of those the thread may use (:func:`idlest_cpu`, 0.1 s of
     /proc/stat), so that a CPU already busy with other work is avoided; the pinning is for
     the whole run and does not follow load that starts later.  A child process inherits the
-    mask at ``fork``; the calling thread gets its old mask back on exit.
+    mask at ``fork`` and keeps it; so does a thread started inside the block.  The calling
+    thread gets its old mask back on exit.  Pinning is only an optimisation: where the OS
+    refuses it (a sandbox, a cpuset that changed), the run goes on unpinned.
 
     Yields
     ------
     int or None
-        The CPU, or None when nothing was changed (``enabled`` false, or no
-        ``sched_setaffinity`` on this OS).
+        The CPU, or None when nothing was changed (``enabled`` false, no
+        ``sched_setaffinity`` on this OS, or the OS refused).
     """
     if not enabled or not hasattr(os, "sched_setaffinity"):
         yield None
         return
-    before = os.sched_getaffinity(0)      # pid 0 = the calling thread
-    cpu = idlest_cpu(before)
-    os.sched_setaffinity(0, {cpu})
+    cpu: int | None = None
+    try:
+        before = os.sched_getaffinity(0)      # pid 0 = the calling thread
+        cpu = idlest_cpu(before)
+        os.sched_setaffinity(0, {cpu})
+    except OSError:
+        cpu = None
     try:
         yield cpu
     finally:
-        os.sched_setaffinity(0, before)
+        if cpu is not None:
+            try:
+                os.sched_setaffinity(0, before)
+            except OSError:                   # the cpuset shrank meanwhile: keep what we have
+                pass

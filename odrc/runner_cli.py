@@ -6,6 +6,8 @@ import argparse
 import os
 import sys
 
+from hil.placement import AUTOPILOT_CPU_CHOICES
+
 from .errors import ConfigError
 
 RUN_CONTROLLERS = ("odrc", "odrc-oracle", "lqr", "pid", "step", "zigzag", "zigzag10", "zigzag20", "mavlink")
@@ -24,7 +26,7 @@ def add_run_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default=None, metavar="DIR", help="output folder (default runs/<scenario>-<time>)")
     p.add_argument("--state", choices=("truth", "estimated"), default="truth",
                    help="with --controller mavlink: what the autopilot sees")
-    p.add_argument("--autopilot-cpu", choices=("same", "any"), default="same",
+    p.add_argument("--autopilot-cpu", choices=AUTOPILOT_CPU_CHOICES, default="same",
                    help="with --controller mavlink: same = the autopilot shares the bridge's CPU (strict "
                         "lockstep alternates; about 2x the round trips on a VM), any = the OS decides")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")

@@ -146,7 +146,9 @@ def test_silent_peer_disconnect_and_px4_restart(tmp_path):
         _serve(c, 10_000)
         c.close()
 
-    res, log = _run(tmp_path, script, duration_s=3.0, speed_factor=2.0, first_actuator_wait_s=0.0)
+    # a long strict timeout: a stalled test thread must not fire the failsafe a second time
+    res, log = _run(tmp_path, script, duration_s=3.0, speed_factor=2.0, first_actuator_wait_s=0.0,
+                    strict_timeout_s=2.0)
     f = res.metrics["faults"]
     assert res.status == "completed"
     assert f["connections"] == 3

@@ -3,9 +3,9 @@
 In strict lockstep the two processes never compute at the same time: the bridge sends
 HIL_SENSOR and sleeps until the autopilot answers, and the autopilot sleeps until the next
 HIL_SENSOR.  One CPU is therefore enough, and sharing it makes each hand-off a plain context
-switch.  On two CPUs every hand-off is a cross-CPU wake-up (an inter-processor interrupt),
-which is slow on virtual machines: on the 2-CPU VM this was measured on, sharing one CPU
-doubled the strict round trips per second (``bench/hil_speed.py``).
+switch.  On two CPUs a hand-off can be a cross-CPU wake-up (an inter-processor interrupt),
+which is slow on virtual machines: on the 2-CPU VM this was measured on, sharing one CPU gave
+1.7-2.1 x the strict round trips per second (``bench/hil_speed.py``).
 
 Linux only (``os.sched_setaffinity``); elsewhere :func:`shared_cpu` changes nothing.
 """

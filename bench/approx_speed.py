@@ -24,7 +24,7 @@ import numpy as np  # noqa: E402
 from odrc.approx import exosystem_trajectory, successive_approximation, zoh_matrices  # noqa: E402
 from odrc.design import solve_feedforward_gain, solve_riccati  # noqa: E402
 from odrc.scenario import load_scenario  # noqa: E402
-from odrc.build import build_design, build_sea, initial_wave_state  # noqa: E402
+from odrc.scenario_objects import build_design, build_sea, initial_wave_state  # noqa: E402
 
 
 def plain_loop(design, x0, w0, horizon_s, dt_s, iterations):

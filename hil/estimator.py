@@ -33,7 +33,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from odrc.controllers.reference import ssa
+from odrc.controllers.heading_reference import ssa
 from odrc.model import GRAVITY_M_S2
 
 from .sensors import EARTH_FIELD, MagneticField

@@ -35,7 +35,7 @@ def _pairs(z: np.ndarray) -> list:
 
 def design_report(scenario) -> dict:
     """The ``odrc design --json`` object for a scenario."""
-    from .build import build_design
+    from .scenario_objects import build_design
 
     d = build_design(scenario)
     return {"scenario": scenario.name, "A": _matrix(d.model.A), "B": _matrix(d.model.B.reshape(-1, 1)),
@@ -49,7 +49,7 @@ def approx_report(scenario, iterations: int | None = None, horizon_s: float | No
                   dt_s: float | None = None) -> dict:
     """The ``odrc approx --json`` object: J_k of the law (27) on the closed loop, k = 1..N."""
     from .approx import closed_loop, successive_approximation
-    from .build import build_design, build_sea, initial_wave_state
+    from .scenario_objects import build_design, build_sea, initial_wave_state
 
     a = scenario.sections["approx"]
     n = a["iterations"] if iterations is None else iterations

@@ -19,7 +19,7 @@ from typing import Any, Iterator, TextIO
 
 from threadpoolctl import threadpool_limits
 
-from .build import build_design, build_plant_config, build_sea, exosystem_state_of, run_seeds
+from .scenario_objects import build_design, build_plant_config, build_sea, exosystem_state_of, run_seeds
 from .errors import ConfigError, SimulationError
 from .recorder import RunRecorder
 from .scenario import Scenario
@@ -174,7 +174,7 @@ def prepare_run(sc: Scenario, *, seed: int | None = None, duration_s: float | No
     Shared by :func:`run_scenario`, the MAVLink bridge and the viewer, so that all three run
     the same thing for the same scenario and seed.
     """
-    from .controllers.reference import HeadingReference
+    from .controllers.heading_reference import HeadingReference
 
     duration = sc.sections["run"]["duration_s"] if duration_s is None else float(duration_s)
     if not (math.isfinite(duration) and duration > 0):
@@ -210,7 +210,7 @@ def run_scenario(sc: Scenario, *, controller: str | None = None, duration_s: flo
         Simulated time (s); default the scenario's ``run.duration_s``.
     seed : int, optional
         Run seed: replaces the scenario's wave, current and sensor seeds (see
-        :func:`odrc.build.run_seeds`).  Runs with the same seed are bit-for-bit repeatable.
+        :func:`odrc.scenario_objects.run_seeds`).  Runs with the same seed are bit-for-bit repeatable.
     out_dir : path, optional
         Default :func:`default_out_dir`.
     progress : bool, optional

@@ -77,7 +77,7 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from .compare import compare, format_table
+    from .controller_comparison import compare, format_table
 
     controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
     bad = [c for c in controllers if c not in RUN_CONTROLLERS[:-1]]

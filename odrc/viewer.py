@@ -11,7 +11,7 @@ def view_scenario(sc: Scenario, *, controller: str | None = None, duration_s: fl
     """Run the scenario's closed loop and show it in ``mujoco.viewer`` until the window closes."""
     import mujoco.viewer
 
-    from .build import exosystem_state_of
+    from .scenario_objects import exosystem_state_of
     from .controllers import make_controller
     from .plant import Plant
     from .runner import prepare_run

@@ -69,7 +69,7 @@ def test_geodetic_offsets():
 @pytest.fixture(scope="module")
 def turning_plant():
     """The calm hull after 20 s of 10 deg rudder: turning, heading far from zero."""
-    from odrc.build import build_plant_config
+    from odrc.scenario_objects import build_plant_config
     from odrc.plant import Plant
     from odrc.scenario import load_scenario
 
@@ -183,7 +183,7 @@ def test_physics_step_in_microseconds():
 
 def test_steering_sign_matches_the_plant_response():
     """Positive steering must increase the heading: check the sign against MuJoCo itself."""
-    from odrc.build import build_plant_config, build_model
+    from odrc.scenario_objects import build_plant_config, build_model
     from odrc.plant import Plant
     from odrc.scenario import load_scenario
 

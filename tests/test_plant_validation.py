@@ -1,4 +1,4 @@
-"""MuJoCo plant against the pure solve_ivp reference (odrc.plant.reference), 100 s per case.
+"""MuJoCo plant against the pure solve_ivp reference (odrc.plant.reference_integrator), 100 s per case.
 
 Heading, yaw rate and sway of the MuJoCo run must stay within 1e-3 (rad, rad/s, m/s) of the
 reference fed with the logged rudder angle, for both models.  The big manoeuvres use the

@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from odrc.build import build_sea
+from odrc.scenario_objects import build_sea
 from odrc.cli import main
 from odrc.scenario import load_scenario, shipped_scenarios
 

@@ -18,7 +18,7 @@ from .observer import ResidualDisturbance, WaveObserver
 from .odrc_controller import DEFAULT_COMPENSATION, OdrcController, ReplanStats, select_order
 from .openloop import RudderStep, ZigZag, ZigZagSwitch
 from .pid import PidController, PidGains, nomoto_first_order, pid_gains
-from .reference import HeadingReference, as_reference, ssa
+from .heading_reference import HeadingReference, as_reference, ssa
 
 __all__ = [
     "CONTROLLER_NAMES", "DEFAULT_COMPENSATION", "DEFAULT_RUDDER_LIMIT_RAD", "OPTIONS", "Controller",

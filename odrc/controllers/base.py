@@ -31,7 +31,7 @@ from typing import Any, Callable, Mapping, Protocol, runtime_checkable
 import numpy as np
 
 from ..errors import ConfigError, check_range
-from .reference import as_reference, ssa
+from .heading_reference import as_reference, ssa
 
 #: Default rudder limit (rad): 35 deg, the usual mechanical stop of a spade rudder.
 DEFAULT_RUDDER_LIMIT_RAD = math.radians(35.0)

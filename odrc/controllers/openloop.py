@@ -11,7 +11,7 @@ from typing import Any
 
 from ..errors import ConfigError, check_range
 from .base import DEFAULT_RUDDER_LIMIT_RAD, check_rudder_limit, check_time, clip
-from .reference import ssa
+from .heading_reference import ssa
 
 
 class RudderStep:

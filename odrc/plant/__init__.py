@@ -16,13 +16,13 @@ Frames: MuJoCo world NWU (x north, y west, z up), body FLU; NED heading psi = -M
 positive to starboard.  See ``mjcf/auv.xml`` and :mod:`odrc.plant.hydro`.
 
 The names that need MuJoCo are imported lazily, so ``odrc.plant.config`` and
-``odrc.plant.reference`` work without it.
+``odrc.plant.reference_integrator`` work without it.
 """
 
 from __future__ import annotations
 
 from .config import ENCOUNTERS, INTEGRATORS, PlantConfig, WaveConfig
-from .reference import ReferenceResult, reference_trajectory
+from .reference_integrator import ReferenceResult, reference_trajectory
 
 _LAZY = {"Measurement": "plant", "Plant": "plant", "load_model": "plant", "mjcf_path": "plant",
          "wrap_angle": "plant", "PlantBusyError": "hydro"}

@@ -151,7 +151,7 @@ def grid_from_options(scenario, *, controllers: Sequence[str], duration_s: float
     ``scenario`` is a loaded :class:`~odrc.scenario.Scenario`.  Refuses a wave height sweep on
     a scenario whose waves do not depend on H1/3 (no spectrum, or explicit gains).
     """
-    from ..build import nominal_heading_rad
+    from ..scenario_objects import nominal_heading_rad
 
     heading = math.degrees(nominal_heading_rad(scenario))
     w, c = scenario.sections["wave"], scenario.sections["current"]

@@ -34,7 +34,7 @@ _SAME_AS_PARAMS = ("scenario", "controller", "seed")
 
 def scenario_for(spec: RunSpec, base):
     """The base scenario with the point's wave height, directions and current filled in."""
-    from ..build import nominal_heading_rad
+    from ..scenario_objects import nominal_heading_rad
     from ..regress import with_overrides
 
     heading = math.degrees(nominal_heading_rad(base))

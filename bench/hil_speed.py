@@ -19,7 +19,8 @@ Measured, each the best of ``--repeat`` runs, one after the other on this machin
   free and with both processes on one CPU.
 
 Prints the numbers and the ratios bridged / in-process, round trips / the 2,000/s goal, and
-same CPU / any CPU.
+same CPU / any CPU, and each run's rms heading error (the same from run to run: a check that
+the speed was not bought with a different result).
 The machine's load average is printed too: on a shared machine the numbers move with it.
 """
 
@@ -96,7 +97,7 @@ def main(argv=None) -> int:
         for i in range(args.repeat):
             r = run_scenario(sc, controller="odrc", duration_s=args.seconds, out_dir=Path(tmp) / f"in{i}",
                              plots=False, progress=False)
-            m = {"rtf": r.metrics["rtf"], "rt_s": None}
+            m = {"rtf": r.metrics["rtf"], "rt_s": None, "rms_psi_e": r.metrics["rms_psi_e"]}
             if "in-process" not in best or m["rtf"] > best["in-process"]["rtf"]:
                 best["in-process"] = m
             # a busy-polling side would hold the one CPU its peer needs: with --spin-us, any CPU only
@@ -109,7 +110,7 @@ def main(argv=None) -> int:
                                 stream=devnull)
                 devnull.close()
                 m = {"rtf": h.metrics["rtf"], "rt_s": h.metrics["round_trips_per_s"],
-                     "timeouts": h.metrics["faults"]["lockstep_timeouts"]}
+                     "timeouts": h.metrics["faults"]["lockstep_timeouts"], "rms_psi_e": h.metrics["rms_psi_e"]}
                 key = f"bridged {state}" + (", any CPU" if cpu == "any" else "")
                 if key not in best or m["rt_s"] > best[key]["rt_s"]:
                     best[key] = m
@@ -126,6 +127,8 @@ def main(argv=None) -> int:
     if "bridged truth" in best:
         same, free = best["bridged truth"]["rt_s"], best["bridged truth, any CPU"]["rt_s"]
         print(f"one CPU / any CPU: bridged truth x{same / free:.2f}, bare ping-pong x{pp_one / pp:.2f}")
+    # the result, not the speed: strict lockstep makes it the same on every run and machine
+    print("rms psi_e (rad): " + ", ".join(f"{k} {m['rms_psi_e']:.6f}" for k, m in best.items()))
     print("lockstep timeouts: " + ", ".join(f"{k} {m.get('timeouts', 0)}" for k, m in best.items() if m["rt_s"]))
     return 0
 

@@ -1,7 +1,7 @@
 """Real-time factor of the full plant against the same MJCF without the hydrodynamics callback.
 
 Run: ``python bench/plant_speed.py [--seconds 60] [--integrator rk4|euler] [--components 10]
-[--callback both|python|compiled]``
+[--callback both|python|compiled] [--clock wall|cpu]``
 
 Full plant: coefficient model (signed), 10 wave components with encounter "follow", current
 with Gauss-Markov speed and direction, a rudder command changed every 10 steps (25 Hz
@@ -10,9 +10,11 @@ a plain Python loop with the same rudder commands and no callback; gravity is sw
 there so the uncontrolled hull coasts instead of landing on the seabed (contact would slow the
 baseline and flatter the ratio).  All in one process, one after the other, each the fastest
 of ``--repeat`` interleaved runs.  The plant runs with each hydrodynamics callback
-(``PlantConfig.callback``): the Python reference and the compiled one of
+(``PlantConfig.callback``), both running odrc.plant.kernel: as Python, and compiled by
 ``odrc.plant.fastpath`` (needs numba; its one-off compile is reported separately and is not
-part of the timed runs).
+part of the timed runs).  ``--clock cpu`` times with the process's CPU time instead of the
+wall clock: steadier on a machine shared with other work (time waiting for a core is not
+counted).
 """
 
 from __future__ import annotations
@@ -43,25 +45,27 @@ def rudder_schedule(n_control: int) -> np.ndarray:
     return math.radians(20.0) * np.sin(0.05 * np.arange(n_control))
 
 
-def run_plant(config: PlantConfig, seconds: float, per_control: int, measure: bool = True) -> tuple[float, float]:
+def run_plant(config: PlantConfig, seconds: float, per_control: int, measure: bool = True,
+              clock=time.monotonic) -> tuple[float, float]:
     """Step the plant with a rudder schedule, reading a measurement each control period if ``measure``."""
     with Plant(config) as plant:
         n_control = int(round(seconds / (plant.dt * per_control)))
         cmds = rudder_schedule(n_control).tolist()
-        t0 = time.monotonic()
+        t0 = clock()
         for c in cmds:
             plant.step(c, per_control)
             if measure:
                 plant.measurement()
-        wall = time.monotonic() - t0
+        wall = clock() - t0
         return plant.time, wall
 
 
-def run_plant_no_measure(config: PlantConfig, seconds: float, per_control: int) -> tuple[float, float]:
-    return run_plant(config, seconds, per_control, measure=False)
+def run_plant_no_measure(config: PlantConfig, seconds: float, per_control: int,
+                         clock=time.monotonic) -> tuple[float, float]:
+    return run_plant(config, seconds, per_control, measure=False, clock=clock)
 
 
-def run_bare(config: PlantConfig, seconds: float, per_control: int) -> tuple[float, float]:
+def run_bare(config: PlantConfig, seconds: float, per_control: int, clock=time.monotonic) -> tuple[float, float]:
     m = load_model(config)
     m.opt.gravity[:] = 0.0
     d = mujoco.MjData(m)
@@ -72,13 +76,13 @@ def run_bare(config: PlantConfig, seconds: float, per_control: int) -> tuple[flo
     cmds = rudder_schedule(n_control).tolist()
     rate = config.rudder_rate_rad_s
     assert mujoco.get_mjcb_control() is None
-    t0 = time.monotonic()
+    t0 = clock()
     for c in cmds:
         for _ in range(per_control):
             u = (c - d.act[0]) / h
             d.ctrl[0] = max(-rate, min(rate, u))
             mujoco.mj_step(m, d)
-    wall = time.monotonic() - t0
+    wall = clock() - t0
     return d.time, wall
 
 
@@ -92,11 +96,14 @@ def main() -> None:
                     help="runs of each variant; the fastest counts (the machine is shared)")
     ap.add_argument("--callback", choices=("both", "python", "compiled"), default="both",
                     help="hydrodynamics callback(s) to time")
+    ap.add_argument("--clock", choices=("wall", "cpu"), default="wall",
+                    help="wall clock, or the process's CPU time (steadier on a shared machine)")
     a = ap.parse_args()
+    clock = time.monotonic if a.clock == "wall" else time.process_time
     cfg = make_config(a.integrator, a.components)
     steps = int(round(a.seconds / cfg.physics_dt_s))
     print(f"mujoco {mujoco.__version__}, integrator {a.integrator}, dt {cfg.physics_dt_s} s, "
-          f"{a.components} wave components (follow), Gauss-Markov current, {steps} steps")
+          f"{a.components} wave components (follow), Gauss-Markov current, {steps} steps, {a.clock} clock")
     variants = ["python", "compiled"] if a.callback == "both" else [a.callback]
     if "compiled" in variants:
         from odrc.plant import fastpath
@@ -114,7 +121,7 @@ def main() -> None:
     best = {}
     for _ in range(max(1, a.repeat)):   # interleaved, so that a load change hits every variant
         for label, run, c in runs:
-            sim, wall = run(c, a.seconds, a.per_control)
+            sim, wall = run(c, a.seconds, a.per_control, clock=clock)
             best[label] = min(best.get(label, math.inf), wall / sim)
     spr_b = best[runs[0][0]]
     for label, _, _ in runs:

@@ -4,7 +4,8 @@ Modules
 -------
 ``hil.bridge``     the bridge: PX4's simulator protocol served over TCP (``odrc hil``)
 ``hil.autopilot``  our heading autopilot as a MAVLink client of the bridge (``odrc autopilot``)
-``hil.cli``        ``add_hil_commands(subparsers)``, ``run_mavlink(...)`` (``odrc run --controller mavlink``)
+``hil.cli``        ``add_hil_commands(subparsers)``, ``MAVLINK_PILOT`` and ``run_mavlink`` (``odrc run
+                   --controller mavlink``)
 ``hil.protocol``   message construction, actuator validation, steering sign
 ``hil.sensors``    sensor synthesis, field model, hydrostatic pressure
 ``hil.frames``     NWU/FLU <-> NED/FRD conversions, geodetic position

@@ -44,6 +44,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Any, TextIO
 
+from odrc.controllers.registry import AUTOPILOT_NAMES
 from odrc.errors import ConfigError
 
 from . import protocol as P
@@ -54,7 +55,7 @@ from .link import LINK_ID_AUTOPILOT, LinkClosed, LinkStats, MavlinkLink, is_loop
 from .sensors import EARTH_FIELD, MAG_BITS, MagneticField
 
 STATES = ("truth", "estimated")
-AUTOPILOT_CONTROLLERS = ("odrc", "lqr", "pid")
+AUTOPILOT_CONTROLLERS = AUTOPILOT_NAMES  # the registry's on_autopilot entries
 
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
 

@@ -14,7 +14,9 @@ connect every 500 us).  One physics step k (t = k dt):
 4. choose the rudder: ``steering_sign * steering * rudder_limit`` from the last valid
    command; neutral while disarmed or before any command; the failsafe once no valid
    command has arrived for ``failsafe_timeout_s`` of simulated time;
-5. log the row (RunRecorder) and step the plant.
+5. the run loop (:func:`odrc.run_loop.run_loop`) logs the row every ``log_every`` steps and
+   steps the plant: the bridge is a :class:`odrc.run_loop.RudderSource` that exchanges
+   every physics step.
 
 Lockstep modes (an *answer* to step k is a valid HIL_ACTUATOR_CONTROLS whose
 ``time_usec >= time_usec(k)``, or any new one from a peer without the lockstep flag):
@@ -53,6 +55,7 @@ from pathlib import Path
 from typing import Any, Callable, TextIO
 
 from odrc.errors import ConfigError, check_range
+from odrc.run_loop import Cadence, RunResult, RunSetup, run_loop
 from odrc.stop import StopRequest
 
 from . import protocol as P
@@ -186,15 +189,35 @@ class Pacer:
 class HilBridge:
     """Serves a plant over PX4's simulator protocol; see the module docstring.
 
-    Use :meth:`open` (binds the port), then :meth:`run`, then :meth:`close`; or
-    :func:`run_bridge`, which does all of it for a scenario.
+    The rudder source of a bridged run (:class:`odrc.run_loop.RudderSource`): give it to
+    :func:`odrc.run_loop.run_loop`, or use :func:`run_bridge`, which does that for a
+    scenario.  :meth:`open` binds the port (``prepare`` does it at the latest), :meth:`close`
+    releases the sockets.
+
+    Parameters
+    ----------
+    config : BridgeConfig
+    stream : text stream for the bridge's messages (stderr by default).
+    listener : socket.socket, optional
+        A TCP socket already bound (for instance to port 0, so that no other process can take
+        the port between choosing and listening); the bridge listens on it instead of
+        binding ``config.host:config.port``.
+    on_open : callable (port) -> None, optional
+        Called once the port is bound and the run's files are open, before waiting for a
+        client (so a caller can start the client process).
     """
 
-    def __init__(self, config: BridgeConfig, *, stream: TextIO | None = None) -> None:
+    extra_columns = EXTRA_COLUMNS
+    swallowed: tuple[type[BaseException], ...] = (ConfigError,)
+
+    def __init__(self, config: BridgeConfig, *, stream: TextIO | None = None, listener: socket.socket | None = None,
+                 on_open: Callable[[int], None] | None = None) -> None:
         self.cfg = config
         self.stream = stream if stream is not None else sys.stderr
         self.stats = LinkStats()
         self.faults = FaultCounters()
+        self._bound = listener
+        self.on_open = on_open
         self.listener: socket.socket | None = None
         self.link: MavlinkLink | None = None
         self.tlog: TlogWriter | None = None
@@ -213,8 +236,9 @@ class HilBridge:
         self.in_failsafe = False
         self.round_trips = 0
         self.lockstep_wall_s = 0.0
-        self._dt_us = 4000                    # set from the plant by run()
-        self.stop = StopRequest()
+        self._dt_us = 4000                    # set from the plant by prepare()
+        self.stop = StopRequest()             # the run loop's, from start()
+        self._started = False
 
     # -- sockets ---------------------------------------------------------------------------
     def open(self, out_dir: str | Path | None = None) -> int:
@@ -224,7 +248,8 @@ class HilBridge:
                 self._say(f"WARNING: listening on {self.cfg.host}:{self.cfg.port}, reachable from other machines; "
                           "anyone who can connect can steer the simulated vehicle"
                           + ("" if self.cfg.signing_key else " (no --signing-key)"))
-            self.listener = tcp_listen(self.cfg.host, self.cfg.port)
+            self.listener = tcp_listen(self.cfg.host, self.cfg.port, bound=self._bound)
+            self._bound = None
             self.port = int(self.listener.getsockname()[1])
         if self.cfg.tlog and out_dir is not None and self.tlog is None:
             self.tlog = TlogWriter(Path(out_dir) / "link.tlog")
@@ -446,58 +471,80 @@ class HilBridge:
         out.append(P.hil_sensor(mav, t_usec, sample))
         return out
 
-    def run(self, plant, recorder, *, duration_s: float, reference: Callable[[float], float], sign: int,
-            log_every: int, sensors: SensorSuite, progress: Callable[[float], None] | None = None) -> dict:
-        """Run the plant for ``duration_s`` under the protocol; returns the run statistics.
+    # -- the run loop's rudder source ----------------------------------------------------------
+    def prepare(self, plant, setup: RunSetup) -> Cadence:
+        """Check the physics step, build the sensors and bind the port: bad input ends here,
+        before any file is written.  The bridge exchanges every physics step."""
+        pcfg = setup.plant
+        self._dt_us = P.physics_dt_us(plant.dt)
+        self._limit = pcfg.rudder_limit_rad
+        self._sign = P.steering_sign(setup.design.model)
+        self._reference = setup.reference
+        cfg, seed = self.cfg, setup.seeds["sensors"]
+        self.sensors = SensorSuite(pcfg.physics_dt_s, noise=cfg.noise, rates=cfg.rates, mag_field=cfg.mag_field,
+                                   origin=cfg.origin, seed=0 if seed is None else seed)
+        log_period = cfg.log_period_s or setup.control_dt_s
+        self.open()
+        return Cadence(plant.dt, 1, max(1, int(round(log_period / pcfg.physics_dt_s))))
 
-        :class:`Stopped` (SIGINT / SIGTERM, between two steps), SimulationError and other
-        exceptions propagate; the caller closes the recorder.
-        """
-        from odrc.runner import ErrorIntegral, check_state
+    def start(self, out_dir: Path, stop: StopRequest) -> None:
+        """Open the tlog, call ``on_open(port)``, wait for the first client (``wait_for_peer``)."""
+        self.stop = stop
+        self._started = True
+        self.open(out_dir)
+        if self.on_open is not None:
+            self.on_open(self.port)
+        self._pacer = Pacer(self.cfg.speed_factor)
+        if self.cfg.wait_for_peer and not self.wait_for_client():
+            raise ConfigError(f"no simulator client connected to tcp:{self.cfg.host}:{self.port} within "
+                              f"{self.cfg.connect_timeout_s:g} s")
 
-        dt = plant.dt
-        dt_us = P.physics_dt_us(dt)
-        self._dt_us = dt_us
-        n_steps = int(round(duration_s / dt))
-        limit = plant.config.rudder_limit_rad
-        pacer = Pacer(self.cfg.speed_factor)
-        integral = ErrorIntegral()
-        self.wall_start = time.monotonic()
-        for k in range(n_steps + 1):
-            self.stop.check()
-            self._accept_pending(0.0)
-            t_usec = P.TIME_OFFSET_US + k * dt_us
-            meas = plant.measurement()
-            check_state(meas)
-            sample = sensors.sample(meas, k)
-            if self.link is not None:
-                try:
-                    self.link.send(self.step_messages(sample, t_usec, k, meas))
-                except LinkClosed as exc:
-                    self.faults.disconnects += 1
-                    self._drop_peer(str(exc))
-            if k < n_steps:
-                self._await_answer(meas.t, t_usec, pacer)
-            rudder = self.rudder(meas.t, limit, sign)
-            if k % log_every == 0 or k == n_steps:
-                psi_ref = self._named.get("psi_ref", reference(meas.t))
-                psi_i = integral.update(meas.t, math.remainder(psi_ref - meas.psi, 2 * math.pi))
-                cmd = self.cmd
-                recorder.record(meas, psi_ref=psi_ref, psi_i=psi_i, rudder_cmd=rudder,
-                                extra={"psi_i_ctrl": self._named.get("psi_i", float("nan")),
-                                       "steering": cmd.steering if cmd else 0.0,
-                                       "throttle": cmd.throttle if cmd else 0.0,
-                                       "armed": float(bool(cmd and cmd.armed)),
-                                       "failsafe": float(self.in_failsafe),
-                                       "peer_connected": float(self.link is not None),
-                                       "time_usec": float(t_usec),
-                                       "act_time_usec": float(cmd.time_usec) if cmd else float("nan")})
-            if k == n_steps:
-                break
-            plant.step(rudder)
-            if progress is not None:
-                progress(plant.time)
-        return self.summary()
+    def exchange(self, meas, k: int, last: bool) -> float:
+        """Physics step ``k``: sensors out, the answer in (not waited for on the ``last``), the rudder."""
+        self._accept_pending(0.0)
+        t_usec = P.TIME_OFFSET_US + k * self._dt_us
+        self._t_usec = t_usec
+        sample = self.sensors.sample(meas, k)
+        if self.link is not None:
+            try:
+                self.link.send(self.step_messages(sample, t_usec, k, meas))
+            except LinkClosed as exc:
+                self.faults.disconnects += 1
+                self._drop_peer(str(exc))
+        if not last:
+            self._await_answer(meas.t, t_usec, self._pacer)
+        return self.rudder(meas.t, self._limit, self._sign)
+
+    def row(self, meas) -> tuple[float, dict[str, float]]:
+        """psi_ref (the peer's, if it sends one) and the link's columns of :data:`EXTRA_COLUMNS`."""
+        cmd = self.cmd
+        return self._named.get("psi_ref", self._reference(meas.t)), {
+            "psi_i_ctrl": self._named.get("psi_i", float("nan")),
+            "steering": cmd.steering if cmd else 0.0,
+            "throttle": cmd.throttle if cmd else 0.0,
+            "armed": float(bool(cmd and cmd.armed)),
+            "failsafe": float(self.in_failsafe),
+            "peer_connected": float(self.link is not None),
+            "time_usec": float(self._t_usec),
+            "act_time_usec": float(cmd.time_usec) if cmd else float("nan")}
+
+    def metrics(self, wall_s: float) -> dict[str, Any]:
+        """The bridge's entries of ``metrics.json``: configuration, link statistics, faults."""
+        cfg = self.cfg
+        summary = self.summary()
+        return {"lockstep": cfg.lockstep, "steering_sign": getattr(self, "_sign", None),
+                "round_trips_per_s": summary["round_trips"] / wall_s if wall_s > 0 else None,
+                "mag_field_ned_gauss": list(cfg.mag_field.ned_gauss), "mag_field_source": cfg.mag_field.source,
+                "origin": {"lat_deg": cfg.origin.lat_deg, "lon_deg": cfg.origin.lon_deg, "name": cfg.origin.name},
+                "signing": cfg.signing_key is not None, **summary}
+
+    def finish(self, status: str, message: str) -> None:
+        """Close the sockets and the tlog; once a run has started, print how it ended and its faults."""
+        self.close()
+        if self._started:
+            self._started = False
+            print(f"odrc hil: {status}{(': ' + message) if message else ''}; faults:\n{self.fault_report()}",
+                  file=self.stream, flush=True)
 
     def summary(self) -> dict:
         f = self.faults
@@ -528,79 +575,31 @@ class HilBridge:
 def run_bridge(sc, config: BridgeConfig, *, duration_s: float | None = None, out_dir: str | Path | None = None,
                seed: int | None = None, plots: bool = True, progress: bool | None = None,
                controller_label: str = "hil", on_open: Callable[[int], None] | None = None,
-               stream: TextIO | None = None):
-    """Run scenario ``sc`` behind the bridge; returns an :class:`odrc.runner.RunResult`.
+               stream: TextIO | None = None, listener: socket.socket | None = None) -> RunResult:
+    """Run scenario ``sc`` behind the bridge; returns an :class:`odrc.run_loop.RunResult`.
 
-    Writes ``log.csv``, ``metrics.json`` and figures like ``odrc run`` (via
-    :class:`odrc.recorder.RunRecorder`) plus ``link.tlog``.  Ctrl-C and SIGTERM end the run
-    with status ``interrupted``, keeping everything logged so far.
+    Writes ``log.csv``, ``metrics.json`` and figures like ``odrc run`` (the same run loop)
+    plus ``link.tlog``.  Ctrl-C and SIGTERM end the run with status ``interrupted``, keeping
+    everything logged so far.
 
     ``on_open(port)`` is called once the port is bound, before waiting for a client (so a
-    caller can start the client process).
+    caller can start the client process); ``listener``: see :class:`HilBridge`.
+
+    Raises
+    ------
+    ConfigError
+        Bad input (a port in use: nothing written), or no client within ``connect_timeout_s``
+        (the run's files are written first, with status ``error``).
     """
-    from odrc.plant import Plant
-    from odrc.recorder import RunRecorder
-    from odrc.runner import Progress, RunOutcome, RunResult, default_out_dir, prepare_run, run_metrics
+    from odrc.runner import default_out_dir, prepare_run
 
     stream = stream if stream is not None else sys.stderr
     setup = prepare_run(sc, seed=seed, duration_s=duration_s)
-    duration, seeds, design, pcfg, control_dt = (setup.duration_s, setup.seeds, setup.design, setup.plant,
-                                                 setup.control_dt_s)
-    P.physics_dt_us(pcfg.physics_dt_s)
-    log_period = config.log_period_s or control_dt
-    log_every = max(1, int(round(log_period / pcfg.physics_dt_s)))
-    reference = setup.reference
-    sign = P.steering_sign(design.model)
     out = Path(out_dir) if out_dir is not None else default_out_dir(sc, controller_label)
-    sensors = SensorSuite(pcfg.physics_dt_s, noise=config.noise, rates=config.rates, mag_field=config.mag_field,
-                          origin=config.origin, seed=0 if seeds["sensors"] is None else seeds["sensors"])
-    bridge = HilBridge(config, stream=stream)
-    bridge.open()  # bind first: a port in use is bad input, and nothing has been written yet
-    summary: dict[str, Any] = {}
-    try:
-        plant_cm = Plant(pcfg)
-    except BaseException:
-        bridge.close()
-        raise
-    with plant_cm as plant:
-        rec = RunRecorder(out, Q=design.Q, R=float(design.R[0, 0]), rudder_limit_rad=pcfg.rudder_limit_rad,
-                          physics_dt_s=pcfg.physics_dt_s, extra_columns=EXTRA_COLUMNS,
-                          title=f"{sc.name} / {controller_label}")
-        meter = Progress(duration, stream, progress)
-        outcome = RunOutcome()
-        wall0 = time.monotonic()
-        try:
-            with outcome.catching(ConfigError), bridge.stop:
-                bridge.open(out)
-                if on_open is not None:
-                    on_open(bridge.port)
-                wall0 = time.monotonic()
-                if config.wait_for_peer and not bridge.wait_for_client():
-                    raise ConfigError(f"no simulator client connected to tcp:{config.host}:{bridge.port} within "
-                                      f"{config.connect_timeout_s:g} s")
-                wall0 = meter.start = meter.last = time.monotonic()
-                bridge.run(plant, rec, duration_s=duration, reference=reference, sign=sign, log_every=log_every,
-                           sensors=sensors, progress=meter.update)
-        finally:
-            meter.done()
-            status, message = outcome.status, outcome.message
-            wall = time.monotonic() - wall0
-            summary = bridge.summary()
-            bridge.close()
-            sim_t = plant.time
-            extra = run_metrics(setup, sim_t, wall, scenario=sc.name, controller=controller_label, seed=seed,
-                                message=message,
-                                lockstep=config.lockstep, steering_sign=sign,
-                                round_trips_per_s=summary["round_trips"] / wall if wall > 0 else None,
-                                mag_field_ned_gauss=list(config.mag_field.ned_gauss),
-                                mag_field_source=config.mag_field.source,
-                                origin={"lat_deg": config.origin.lat_deg, "lon_deg": config.origin.lon_deg,
-                                        "name": config.origin.name},
-                                signing=config.signing_key is not None)
-            extra.update(summary)
-            metrics = rec.close(status=status, extra_metrics=extra, plots=plots)
-            print(f"odrc hil: {status}{(': ' + message) if message else ''}; faults:\n{bridge.fault_report()}",
-                  file=stream, flush=True)
-    if status == "error" and message.startswith("no simulator client"):
-        raise ConfigError(message)
-    return RunResult(out, metrics, status, message)
+    bridge = HilBridge(config, stream=stream, listener=listener, on_open=on_open)
+    result = run_loop(setup, bridge, out_dir=out, title=f"{sc.name} / {controller_label}",
+                      labels={"scenario": sc.name, "controller": controller_label, "seed": seed}, plots=plots,
+                      progress=progress, stream=stream)
+    if result.status == "error" and result.message.startswith("no simulator client"):
+        raise ConfigError(result.message)
+    return result

@@ -1,13 +1,11 @@
 """Command line of the HIL bridge: ``odrc hil``, ``odrc autopilot``, and ``run_mavlink`` for
 ``odrc run --controller mavlink``.
 
-Wiring (odrc/cli.py)::
+Wiring (odrc/cli.py, the one odrc module that imports hil)::
 
-    from hil.cli import add_hil_commands      # registers 'hil' and 'autopilot' (handler= set)
-    add_hil_commands(sub)
-
-    from hil.cli import run_mavlink           # odrc run --controller mavlink
-    result = run_mavlink(sc, state="truth", duration_s=..., out_dir=..., seed=..., plots=..., progress=...)
+    from hil.cli import MAVLINK_PILOT, add_hil_commands
+    add_run_commands(sub, peers=(MAVLINK_PILOT,))   # odrc run --controller mavlink [--state ...]
+    add_hil_commands(sub)                           # registers 'hil' and 'autopilot' (handler= set)
 """
 
 from __future__ import annotations
@@ -15,16 +13,20 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import subprocess
 import sys
 from pathlib import Path
 from typing import Any, Sequence, TextIO
 
+from odrc.cli_common import PeerPilot, add_scenario_argument, check_duration, report_errors
+from odrc.controllers.registry import AUTOPILOT_NAMES
 from odrc.errors import ConfigError
 
-from .placement import check_autopilot_cpu, shared_cpu
+from .placement import AUTOPILOT_CPU_CHOICES, check_autopilot_cpu, shared_cpu
 
+#: What our autopilot may see (:data:`hil.autopilot.STATES`; written out so that building the
+#: parser does not import pymavlink).
+STATE_CHOICES = ("truth", "estimated")
 DEFAULT_LISTEN = "tcp:127.0.0.1:4560"
 DEFAULT_GCS = "udp:127.0.0.1:14550"
 
@@ -114,9 +116,7 @@ def _spin(args) -> float:
 
 
 def _common(p: argparse.ArgumentParser) -> None:
-    from odrc.cli import _add_scenario
-
-    _add_scenario(p)
+    add_scenario_argument(p)
     p.add_argument("--allow-remote", action="store_true",
                    help="allow a non-loopback address (prints a warning; consider --signing-key)")
     p.add_argument("--signing-key", metavar="FILE", default=None,
@@ -177,9 +177,9 @@ def add_hil_commands(sub: argparse._SubParsersAction) -> None:
     _common(p)
     p.add_argument("--connect", default=DEFAULT_LISTEN, metavar="tcp:HOST:PORT",
                    help=f"the bridge (default {DEFAULT_LISTEN})")
-    p.add_argument("--controller", choices=("odrc", "lqr", "pid"), default=None,
+    p.add_argument("--controller", choices=AUTOPILOT_NAMES, default=None,
                    help="controller (default: the scenario's, if one of these, else odrc)")
-    p.add_argument("--state", choices=("truth", "estimated"), default="truth",
+    p.add_argument("--state", choices=STATE_CHOICES, default="truth",
                    help="truth: HIL_STATE_QUATERNION + odrc_truth array; estimated: HIL_SENSOR + HIL_GPS only")
     p.add_argument("--gcs", default=DEFAULT_GCS, metavar="udp:HOST:PORT|none",
                    help=f"ground station to send to (default {DEFAULT_GCS}; 'none' disables)")
@@ -228,8 +228,7 @@ def hil_main(args) -> int:
 
     sc = load_any_scenario(args.scenario)
     cfg = bridge_config_from_args(args)
-    if args.duration is not None and not args.duration > 0:
-        raise ConfigError(f"--duration = {args.duration}: expected a number of seconds > 0")
+    check_duration("--duration", args.duration)
     result = run_bridge(sc, cfg, duration_s=args.duration, out_dir=args.out, seed=args.seed,
                         plots=not args.no_plots, progress=False if args.quiet else None, controller_label="hil")
     if not args.quiet:
@@ -238,7 +237,7 @@ def hil_main(args) -> int:
 
 
 def autopilot_config_from_args(args, sc) -> Any:
-    from .autopilot import AUTOPILOT_CONTROLLERS, AutopilotConfig
+    from .autopilot import AutopilotConfig
 
     host, port = _check_port(args.connect, "--connect", "tcp")
     gcs = None
@@ -247,7 +246,7 @@ def autopilot_config_from_args(args, sc) -> Any:
     name = args.controller
     if name is None:
         name = sc.sections["run"]["controller"]
-        name = name if name in AUTOPILOT_CONTROLLERS else "odrc"
+        name = name if name in AUTOPILOT_NAMES else "odrc"
     return AutopilotConfig(host=host, port=port, allow_remote=args.allow_remote, controller=name, state=args.state,
                            auto_arm=not args.no_arm, connect_timeout_s=args.connect_timeout,
                            idle_timeout_s=args.idle_timeout, gcs=gcs, gcs_bind=args.gcs_bind,
@@ -310,7 +309,7 @@ def run_mavlink(scenario, *, state: str = "truth", duration_s: float | None = No
     """
     from odrc.runner import default_out_dir
 
-    from .autopilot import AUTOPILOT_CONTROLLERS, STATES
+    from .autopilot import STATES
     from .bridge import BridgeConfig, run_bridge
     from .link import load_signing_key
     from .sensors import SensorNoise
@@ -322,9 +321,9 @@ def run_mavlink(scenario, *, state: str = "truth", duration_s: float | None = No
         raise ConfigError(f"spin_us = {spin_us:g} with autopilot_cpu = 'same': a busy-polling side would hold the "
                           f"CPU its peer needs; expected spin_us = 0, or autopilot_cpu = 'any'")
     name = controller or scenario.sections["run"]["controller"]
-    if name not in AUTOPILOT_CONTROLLERS:
+    if name not in AUTOPILOT_NAMES:
         if controller is not None:
-            raise ConfigError(f"controller = {controller!r}: expected one of {', '.join(AUTOPILOT_CONTROLLERS)}")
+            raise ConfigError(f"controller = {controller!r}: expected one of {', '.join(AUTOPILOT_NAMES)}")
         name = "odrc"
     out = Path(out_dir) if out_dir is not None else default_out_dir(scenario, f"mavlink-{state}")
     out.mkdir(parents=True, exist_ok=True)
@@ -344,11 +343,7 @@ def run_mavlink(scenario, *, state: str = "truth", duration_s: float | None = No
             cmd += ["--seed", str(seed)]
         if signing_key_file:
             cmd += ["--signing-key", str(signing_key_file)]
-        env = dict(os.environ)
-        root = str(Path(__file__).resolve().parents[1])
-        env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
-        child["proc"] = subprocess.Popen(cmd, stdout=log_fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                         env=env)
+        child["proc"] = subprocess.Popen(cmd, stdout=log_fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
 
     cpu = None
     try:
@@ -394,10 +389,28 @@ def _append_metrics(out: Path, extra: dict[str, Any]) -> None:
         pass
 
 
+# -- the peer pilot odrc run offers ----------------------------------------------------------
+def _add_mavlink_run_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--state", choices=STATE_CHOICES, default="truth",
+                   help="with --controller mavlink: what the autopilot sees")
+    p.add_argument("--autopilot-cpu", choices=AUTOPILOT_CPU_CHOICES, default="same",
+                   help="with --controller mavlink: same = the autopilot shares the bridge's CPU (strict "
+                        "lockstep alternates; about 2x the round trips on a VM), any = the OS decides")
+
+
+def _run_mavlink_from_args(sc, args: argparse.Namespace):
+    return run_mavlink(sc, state=args.state, duration_s=args.duration, out_dir=args.out, seed=args.seed,
+                       plots=not args.no_plots, progress=None if not args.quiet else False,
+                       autopilot_cpu=args.autopilot_cpu)
+
+
+#: ``odrc run --controller mavlink``: our autopilot in a second process over MAVLink.
+MAVLINK_PILOT = PeerPilot("mavlink", "our autopilot in a second process over MAVLink",
+                          _add_mavlink_run_options, _run_mavlink_from_args)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m hil hil|autopilot ...``: the two commands without odrc's own CLI (same exit codes)."""
-    from odrc.cli import report_errors
-
     parser = argparse.ArgumentParser(prog="python -m hil", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     add_hil_commands(sub)

@@ -349,8 +349,16 @@ class MavlinkLink:
                 pass
 
 
-def tcp_listen(host: str, port: int) -> socket.socket:
-    """A listening TCP socket (``SO_REUSEADDR``, non-blocking accept, backlog 1)."""
+def tcp_listen(host: str, port: int, *, bound: socket.socket | None = None) -> socket.socket:
+    """A listening TCP socket (``SO_REUSEADDR``, non-blocking accept, backlog 1).
+
+    ``bound``: a socket already bound (:func:`reserve_tcp_port`), put in listening mode
+    instead of binding a new one on ``host:port``.
+    """
+    if bound is not None:
+        bound.listen(1)
+        bound.setblocking(False)
+        return bound
     s = socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET, socket.SOCK_STREAM)
     s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
     try:
@@ -363,11 +371,20 @@ def tcp_listen(host: str, port: int) -> socket.socket:
     return s
 
 
-def free_tcp_port(host: str = "127.0.0.1") -> int:
-    """A TCP port that was free a moment ago on ``host`` (for tests and ``run --controller mavlink``)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+def reserve_tcp_port(host: str = "127.0.0.1") -> socket.socket:
+    """A TCP socket bound to a free port of ``host`` and not listening yet.
+
+    The port is ours from now on (no ``SO_REUSEADDR``, so no other socket can bind it), and
+    connects to it are refused until a bridge listens on it: hand it to
+    :class:`hil.bridge.HilBridge` (``listener=``).  Its port: ``sock.getsockname()[1]``.
+    """
+    s = socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET, socket.SOCK_STREAM)
+    try:
         s.bind((host, 0))
-        return int(s.getsockname()[1])
+    except OSError as exc:
+        s.close()
+        raise ConfigError(f"host = {host!r}: cannot bind a TCP port there ({exc.strerror})") from None
+    return s
 
 
 def parse_endpoint(text: str, default_scheme: str, default_host: str, default_port: int,

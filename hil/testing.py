@@ -166,7 +166,11 @@ class FakePx4(threading.Thread):
 
 
 class BridgeThread(threading.Thread):
-    """:func:`hil.bridge.run_bridge` in a thread; ``port`` is set once it listens."""
+    """:func:`hil.bridge.run_bridge` in a thread; ``port`` is set once it listens.
+
+    Keywords go to :func:`~hil.bridge.run_bridge`; pass ``listener=hil.link.reserve_tcp_port()``
+    to know the port before the bridge listens (a client that must be refused first).
+    """
 
     def __init__(self, sc, config, *, duration_s: float, out_dir, seed: int | None = None, plots: bool = False,
                  **kw: Any) -> None:

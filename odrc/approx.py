@@ -10,9 +10,9 @@ g^(k-1) (both zero for k = 0):
 Both are linear with known inputs, so each is propagated *exactly* for inputs held constant
 over a step: x_{n+1} = Phi x_n + Gamma u_n with Phi = e^{A_cl dt}, Gamma = int_0^dt e^{A_cl s} ds
 (zero-order hold by the matrix exponential).  The value held over [t_n, t_{n+1}] is the mean
-of the input's two end samples, which makes the scheme second-order in dt.  The recursion
-runs in modal coordinates as first-order IIR filters (:func:`scipy.signal.lfilter`), so no
-Python loop runs over time steps.
+of the input's two end samples, which makes the scheme second-order in dt.  The recursion is
+one banded triangular solve (:func:`affine_recursion`, BLAS ``dtbsv``), so no Python loop
+runs over time steps.
 
 The horizon's end condition g(tf) = 0 stands for the paper's g(inf) = 0: it makes
 lambda(tf) = P x(tf) + P_bar w(tf), i.e. the finite-horizon problem with the infinite-horizon
@@ -25,15 +25,18 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.integrate
 import scipy.linalg
-import scipy.signal
+from scipy.linalg.blas import dtbsv
 
 from .design import OdrcDesign
 from .errors import ConfigError
 
 #: Above this state norm a trajectory is declared divergent.
 DIVERGENCE_NORM = 1e3
+
+#: numpy's trapezoid rule (``trapz`` before numpy 2.0); scipy.integrate is imported only by
+#: :func:`closed_loop`, which needs solve_ivp.
+_trapezoid = getattr(np, "trapezoid", None) or np.trapz
 
 
 def zoh_matrices(A: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -46,26 +49,47 @@ def zoh_matrices(A: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
     return E[:n, :n], E[:n, n:]
 
 
+def affine_recursion(M: np.ndarray, s: np.ndarray, z0: np.ndarray | None = None) -> np.ndarray:
+    """Solve z_{n+1} = M_n z_n + s_n, n = 0..N-1, for z_1..z_N; returns shape (N, d).
+
+    The recursion is the block lower-bidiagonal system [I; -M_1 I; ...] z = s (+ M_0 z0 in the
+    first block), solved by one banded triangular solve (BLAS ``dtbsv``, bandwidth 2d - 1):
+    no Python loop over n.  ``M`` may be a broadcast view (a constant M_n).
+
+    Parameters
+    ----------
+    M : (N, d, d)
+    s : (N, d)
+    z0 : (d,), optional
+        Initial value (zero if omitted).
+    """
+    N, d, _ = M.shape
+    b = np.array(s, dtype=float).reshape(N, d)
+    if z0 is not None:
+        b[0] += M[0] @ np.asarray(z0, float)
+    # LAPACK lower band storage ab[k, c] = A[c + k, c], column c = d n' + j: built directly in
+    # Fortran order (A2[n', j, k] = ab[k, d n' + j]).  Column (n - 1, j) holds -M_n[i, j] at
+    # k = d + i - j (row d n + i), n = 1..N-1.
+    A2 = np.zeros((N, d, 2 * d))
+    A2[:, :, 0] = 1.0
+    for j in range(d):
+        A2[:N - 1, j, d - j:2 * d - j] = -M[1:, :, j]
+    z = dtbsv(2 * d - 1, A2.reshape(N * d, 2 * d).T, b.reshape(-1), lower=1, diag=1)
+    return z.reshape(N, d)
+
+
 def propagate_held(Phi: np.ndarray, Gamma: np.ndarray, z0: np.ndarray, u: np.ndarray) -> np.ndarray:
     """z_{n+1} = Phi z_n + Gamma u_n for n = 0..M-1, vectorised; returns z of shape (M+1, n).
 
-    Phi is diagonalised, Phi = V diag(lam) V^-1, and each mode y_j' = lam_j y_j + c_j runs as a
-    first-order filter in C.  When V is ill-conditioned (a defective Phi) this falls back to
-    the plain recursion.
+    One call of :func:`affine_recursion` with M_n = Phi (the plain recursion, in BLAS).
     """
     u = np.asarray(u, dtype=float)
-    M, n = u.shape[0], Phi.shape[0]
-    lam, V = np.linalg.eig(Phi)
-    if np.linalg.cond(V) > 1e8:
-        return _propagate_loop(Phi, Gamma, z0, u)
-    Vinv = np.linalg.inv(V)
-    c = u @ (Vinv @ Gamma).T  # (M, n) modal inputs
-    y0 = Vinv @ z0
-    y = np.empty((M + 1, n), dtype=complex)
-    y[0] = y0
-    for j in range(n):
-        y[1:, j] = scipy.signal.lfilter([1.0], [1.0, -lam[j]], c[:, j], zi=[lam[j] * y0[j]])[0]
-    return (y @ V.T).real
+    z0 = np.asarray(z0, dtype=float)
+    M = u.shape[0]
+    z = np.empty((M + 1, Phi.shape[0]))
+    z[0] = z0
+    z[1:] = affine_recursion(np.broadcast_to(Phi, (M,) + Phi.shape), u @ Gamma.T, z0)
+    return z
 
 
 def _propagate_loop(Phi, Gamma, z0, u):
@@ -95,7 +119,7 @@ def exosystem_trajectory(F: np.ndarray, w0: np.ndarray, t: np.ndarray) -> np.nda
 def average_index(t: np.ndarray, x: np.ndarray, u: np.ndarray, Q: np.ndarray, R: np.ndarray) -> float:
     """J = 1/(tf - t0) int (x^T Q x + u^T R u) dt, eq. (16) on a finite horizon (trapezoid)."""
     integrand = np.einsum("ni,ij,nj->n", x, Q, x) + float(R[0, 0]) * np.asarray(u).reshape(-1) ** 2
-    return float(scipy.integrate.trapezoid(integrand, t) / (t[-1] - t[0]))
+    return float(_trapezoid(integrand, t) / (t[-1] - t[0]))
 
 
 @dataclass
@@ -208,6 +232,10 @@ def closed_loop(design: OdrcDesign, x0: np.ndarray, w0: np.ndarray, t: np.ndarra
     ``g`` is given on the grid ``t`` and interpolated linearly; ``None`` means g = 0 (the k = 1
     law: LQR with wave feed-forward).  Stops early, with ``diverged=True`` and J = inf, when
     |x| exceeds :data:`DIVERGENCE_NORM`.
+
+    This is the independent reference (a Python right-hand side, seconds per law);
+    :func:`odrc.compensation.closed_loop_discrete` computes the same law's J in tens of
+    milliseconds and is what ``odrc approx`` uses.
     """
     model = design.model
     BtR = np.linalg.solve(design.R, model.B.reshape(1, -1))[0]
@@ -237,6 +265,8 @@ def closed_loop(design: OdrcDesign, x0: np.ndarray, w0: np.ndarray, t: np.ndarra
             phi = (v * v, r * r, v * r, v * r)
         xd[:2] += G @ phi
         return xd
+
+    import scipy.integrate  # here only: its import alone costs more than the iterations
 
     def blowup(tt, x):
         return DIVERGENCE_NORM - np.max(np.abs(x))

@@ -10,7 +10,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
-import scipy.signal
 
 from .errors import ConfigError, DesignError
 from .model import SwayYawModel
@@ -138,6 +137,8 @@ def observer_gain(F: np.ndarray, H: np.ndarray, poles: np.ndarray) -> np.ndarray
     Pole placement on the dual pair (F^T, H^T) with :func:`scipy.signal.place_poles`.
     Needs (F, H) observable: distinct frequencies and no zero gain.
     """
+    import scipy.signal  # here only: importing it costs ~0.8 s CPU, more than `odrc approx` computes
+
     H = np.atleast_2d(H)
     try:
         res = scipy.signal.place_poles(F.T, H.T, poles)

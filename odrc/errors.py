@@ -23,7 +23,8 @@ class SimulationError(OdrcError, RuntimeError):
 
 
 def check_range(name: str, value: float, low: float | None = None, high: float | None = None,
-                *, low_open: bool = False, high_open: bool = False) -> float:
+                *, low_open: bool = False, high_open: bool = False, strict: bool = False,
+                integer: bool = False) -> float:
     """Return ``float(value)`` or raise :class:`ConfigError` naming ``name`` and the range.
 
     Parameters
@@ -36,24 +37,35 @@ def check_range(name: str, value: float, low: float | None = None, high: float |
         Bounds; ``None`` means unbounded on that side.
     low_open, high_open : bool
         Whether the bound itself is excluded.
+    strict : bool
+        Refuse a value that is not a number already (a string, a bool), as ``float`` would
+        not: for values read from a file, where ``"2"`` or ``true`` is a slip.
+    integer : bool
+        Expect an integer (strictly: ``2.0`` is refused) and return it as ``int``.
     """
     import math
 
+    what = "an integer" if integer else "a number"
+    expected = f"{name} = {value!r}: expected {what} in {range_text(low, high, low_open, high_open)}"
+    kinds = int if integer else (int, float)
+    if (strict or integer) and (isinstance(value, bool) or not isinstance(value, kinds)):
+        raise ConfigError(expected)
     try:
         x = float(value)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{name} = {value!r}: expected a number in {_fmt_range(low, high, low_open, high_open)}") from None
+    except (TypeError, ValueError, OverflowError):
+        raise ConfigError(expected) from None
     bad = not math.isfinite(x)
     if low is not None:
         bad |= x <= low if low_open else x < low
     if high is not None:
         bad |= x >= high if high_open else x > high
     if bad:
-        raise ConfigError(f"{name} = {value!r}: expected a number in {_fmt_range(low, high, low_open, high_open)}")
-    return x
+        raise ConfigError(expected)
+    return int(value) if integer else x
 
 
-def _fmt_range(low, high, low_open, high_open) -> str:
+def range_text(low: float | None, high: float | None, low_open: bool = False, high_open: bool = False) -> str:
+    """An interval as the error messages write it: ``[0, 20]``, ``(0, inf)``."""
     lo = "(-inf" if low is None else ("(" if low_open else "[") + f"{low:g}"
     hi = "inf)" if high is None else f"{high:g}" + (")" if high_open else "]")
     return f"{lo}, {hi}"

@@ -15,6 +15,9 @@ import scipy.integrate
 #: Band around zero heading error that counts as settled (rad), 2 degrees.
 SETTLING_BAND_RAD = math.radians(2.0)
 
+#: The log columns :func:`tracking_metrics` reads.
+METRIC_COLUMNS = ("t", "v", "r", "psi_e", "psi_i", "psi_ref", "rudder", "rudder_cmd")
+
 #: The keys :func:`tracking_metrics` returns.
 TRACKING_KEYS = ("J", "rms_psi_e", "max_abs_psi_e", "iae_psi_e", "rms_rudder", "rms_rudder_rate",
                  "saturated_fraction", "settling_time_s")
@@ -50,7 +53,7 @@ def tracking_metrics(log: dict[str, np.ndarray], Q: np.ndarray, R: float,
     Parameters
     ----------
     log : dict of arrays
-        Needs ``t, v, r, psi_e, psi_i, psi_ref, rudder, rudder_cmd``.
+        Needs the columns of :data:`METRIC_COLUMNS`.
     Q : (4, 4), R : float
         Weights of index (16).
     rudder_limit_rad : float

@@ -9,6 +9,9 @@ Two solvers of the *same* problem, both independent of the successive approximat
   (:func:`scipy.optimize.minimize`, L-BFGS-B with the exact discrete gradient of an RK4
   transcription).
 
+The law's own solvers, :func:`odrc.compensation.solve_compensation` (Newton's method and the
+relaxed successive approximation on the cost C below), are checked against these two.
+
 The problem
 -----------
 Plant (7) with the wave exosystem (13)-(15), on [0, tf]:
@@ -57,6 +60,7 @@ import scipy.integrate
 import scipy.optimize
 
 from .approx import average_index, exosystem_trajectory, successive_approximation
+from .compensation import _basis_hessian, costate_hessian  # noqa: F401 (re-exported)
 from .design import OdrcDesign
 from .errors import ConfigError
 
@@ -115,33 +119,8 @@ def bolza_cost(design: OdrcDesign, t: np.ndarray, x: np.ndarray, u: np.ndarray, 
     return run + terminal_cost(design, x[-1], w[-1])
 
 
-# ----------------------------------------------------------------------------- Hessian of f
-
-def _basis_hessian(v: np.ndarray, r: np.ndarray, reading: str) -> np.ndarray:
-    """d^2 phi_j / d(v, r)^2 of :func:`odrc.model.nonlinear_basis`, shape v.shape + (4, 2, 2).
-
-    Signed reading: d^2(v|v|)/dv^2 = 2 sign(v), d^2(r|r|)/dr^2 = 2 sign(r),
-    d^2(v|r|)/dv dr = sign(r), d^2(|v| r)/dv dr = sign(v); the Dirac terms at v = 0 or r = 0
-    (e.g. d^2(v|r|)/dr^2 = 2 v delta(r)) are dropped.
-    """
-    v = np.asarray(v, float)
-    shape = v.shape
-    Hs = np.zeros(shape + (4, 2, 2))
-    if reading == "signed":
-        sv, sr = np.sign(v), np.sign(np.asarray(r, float))
-        Hs[..., 0, 0, 0] = 2 * sv
-        Hs[..., 1, 1, 1] = 2 * sr
-        Hs[..., 2, 0, 1] = Hs[..., 2, 1, 0] = sr
-        Hs[..., 3, 0, 1] = Hs[..., 3, 1, 0] = sv
-    elif reading == "squares":
-        Hs[..., 0, 0, 0] = 2.0
-        Hs[..., 1, 1, 1] = 2.0
-        Hs[..., 2, 0, 1] = Hs[..., 2, 1, 0] = 1.0
-        Hs[..., 3, 0, 1] = Hs[..., 3, 1, 0] = 1.0
-    else:
-        raise ConfigError(f"reading = {reading!r}: expected one of signed, squares")
-    return Hs
-
+# ----------------------------------------------------------------------------- smoothed f for collocation
+# (the exact Hessian of lambda^T f, costate_hessian, lives in odrc.compensation)
 
 def _smooth_basis(v, r, eps):
     """phi of the signed reading with |.| replaced by s(.) = sqrt(.^2 + eps^2): value, d, d^2."""
@@ -201,18 +180,6 @@ class _Nonlinearity:
         out = np.zeros(x.shape[:-1] + (4, 4))
         out[..., :2, :2] = np.einsum("...j,...jab->...ab", c, Hb)
         return out
-
-
-def costate_hessian(design: OdrcDesign, x: np.ndarray, lam: np.ndarray) -> np.ndarray:
-    """d/dx [f_x^T(x) lambda], shape (..., 4, 4): the Hessian of lambda^T f(x)."""
-    x = np.asarray(x, float)
-    lam = np.asarray(lam, float)
-    G = design.model.G
-    c = lam[..., :2] @ G                                 # (..., 4): sum_i lam_i G_ij
-    Hb = _basis_hessian(x[..., 0], x[..., 1], design.model.reading)   # (..., 4, 2, 2)
-    out = np.zeros(x.shape[:-1] + (4, 4))
-    out[..., :2, :2] = np.einsum("...j,...jab->...ab", c, Hb)
-    return out
 
 
 # ----------------------------------------------------------------------------- TPBV (18)

@@ -1,9 +1,14 @@
 """The record of a run: ``log.csv`` (flushed row by row), ``metrics.json`` and the figures.
 
-Used by the in-process runner and by the MAVLink bridge alike, so that every run leaves the
-same files.  The CSV is written and flushed one row at a time: a run stopped by Ctrl-C, a
-signal or a numerical blow-up keeps every row it had logged, and :meth:`RunRecorder.close`
-still writes the metrics and figures of that partial run with its ``status``.
+Used by every run (:func:`odrc.run_loop.run_loop`), so that every run leaves the same files.
+The CSV is written and flushed one row at a time: a run stopped by Ctrl-C, a signal or a
+numerical blow-up keeps every row it had logged, and :meth:`RunRecorder.close` still writes
+the metrics and figures of that partial run with its ``status``.
+
+Memory does not grow with the run: no row is kept.  At :meth:`RunRecorder.close` the metrics
+are computed from the columns they need, read back from ``log.csv`` (each value is written
+as ``repr(float)``, which reads back to the same bits, so the metrics are those of the
+values logged), and the figures are drawn from the log in chunks (:mod:`odrc.plots`).
 """
 
 from __future__ import annotations
@@ -11,13 +16,14 @@ from __future__ import annotations
 import csv
 import json
 import math
+from itertools import islice
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Iterator, Sequence
 
 import numpy as np
 
 from .errors import ConfigError
-from .metrics import tracking_metrics
+from .metrics import METRIC_COLUMNS, tracking_metrics
 
 #: Columns of ``log.csv``, SI units and radians.  ``v``, ``r`` are body-frame sway and yaw
 #: rate relative to the water; ``psi_i`` is the integral of psi_e over the run (the state
@@ -29,6 +35,8 @@ LOG_COLUMNS: tuple[str, ...] = ("t", "x", "y", "z", "roll", "pitch", "psi", "psi
                                 "current_n", "current_e")
 
 STATUSES = ("completed", "interrupted", "diverged", "error")
+#: Rows parsed at a time when a log is read back (a few MB of text).
+CHUNK_ROWS = 8192
 
 
 def wrap_to_pi(a: float) -> float:
@@ -80,7 +88,7 @@ class RunRecorder:
         self.physics_dt_s = float(physics_dt_s)
         self.columns = LOG_COLUMNS + tuple(extra_columns)
         self.title = title
-        self._rows: list[list[float]] = []
+        self._rows = 0
         self._csv = csv.writer(self._file)
         self._csv.writerow(self.columns)
         self._file.flush()
@@ -92,7 +100,7 @@ class RunRecorder:
 
     @property
     def rows(self) -> int:
-        return len(self._rows)
+        return self._rows
 
     def record(self, meas: Any, *, psi_ref: float, psi_i: float, rudder_cmd: float,
                extra: dict[str, float] | None = None) -> None:
@@ -106,14 +114,15 @@ class RunRecorder:
         if len(self.columns) > len(LOG_COLUMNS):
             extra = extra or {}
             row.extend(float(extra.get(k, float("nan"))) for k in self.columns[len(LOG_COLUMNS):])
-        self._rows.append(row)
         self._csv.writerow([repr(float(v)) for v in row])
         self._file.flush()
+        self._rows += 1
 
-    def columns_as_arrays(self) -> dict[str, np.ndarray]:
-        """The log so far as ``{column: array}``."""
-        a = np.asarray(self._rows, float).reshape(-1, len(self.columns))
-        return {k: a[:, i] for i, k in enumerate(self.columns)}
+    def columns_as_arrays(self, columns: Sequence[str] | None = None) -> dict[str, np.ndarray]:
+        """The log so far as ``{column: array}`` (read back from ``log.csv``; default every column)."""
+        if not self._file.closed:
+            self._file.flush()
+        return read_columns(self.log_path, self.columns if columns is None else columns, rows=self._rows)
 
     def close(self, *, status: str = "completed", extra_metrics: dict[str, Any] | None = None,
               plots: bool = True) -> dict[str, Any]:
@@ -126,8 +135,9 @@ class RunRecorder:
         if status not in STATUSES:
             raise ValueError(f"status = {status!r}: expected one of {', '.join(STATUSES)}")
         self._file.close()
-        log = self.columns_as_arrays()
+        log = self.columns_as_arrays(METRIC_COLUMNS)
         metrics: dict[str, Any] = dict(tracking_metrics(log, self.Q, self.R, self.rudder_limit_rad))
+        del log                                   # before the figures read the log again
         metrics.update({"status": status, "rows": self.rows, "physics_dt_s": self.physics_dt_s})
         metrics.update(extra_metrics or {})
         metrics = _jsonable(metrics)
@@ -135,9 +145,9 @@ class RunRecorder:
             json.dump(metrics, fh, indent=2, sort_keys=True)
             fh.write("\n")
         if plots and self.rows >= 2:
-            from .plots import run_figures
+            from .plots import FIGURE_COLUMNS, figures_from_chunks
 
-            run_figures(log, self.out_dir, self.title)
+            figures_from_chunks(iter_log_chunks(self.log_path, FIGURE_COLUMNS), self.rows, self.out_dir, self.title)
         self.metrics = metrics
         return metrics
 
@@ -151,11 +161,61 @@ class RunRecorder:
             self.close(status=status, plots=exc_type is None or issubclass(exc_type, KeyboardInterrupt))
 
 
+def iter_log_chunks(path: str | Path, columns: Sequence[str] | None = None,
+                    chunk_rows: int = CHUNK_ROWS) -> Iterator[dict[str, np.ndarray]]:
+    """A ``log.csv`` as successive ``{column: array}`` chunks of at most ``chunk_rows`` rows.
+
+    Raises
+    ------
+    ValueError
+        A column missing from the log.
+    """
+    with open(path, newline="", encoding="utf-8") as fh:
+        header = next(csv.reader([fh.readline()]), [])
+        names = list(header) if columns is None else list(columns)
+        missing = [c for c in names if c not in header]
+        if missing:
+            raise ValueError(f"{path}: no column {', '.join(missing)} (the log has {', '.join(header)})")
+        idx = [header.index(c) for c in names]
+        while True:
+            lines = [ln for ln in islice(fh, chunk_rows) if ln.strip()]
+            if not lines:
+                return
+            # numpy's parser reads repr(float) text back to the same bits
+            a = np.loadtxt(lines, delimiter=",", usecols=idx, ndmin=2, dtype=float, comments=None)
+            yield {c: a[:, j].copy() for j, c in enumerate(names)}
+
+
+def read_columns(path: str | Path, columns: Sequence[str], rows: int | None = None) -> dict[str, np.ndarray]:
+    """Columns of a ``log.csv`` as contiguous arrays.
+
+    ``rows``, the number of rows expected, sizes the arrays up front (one copy in memory
+    instead of the chunks and their concatenation); the result holds the rows the file has.
+    """
+    if not columns:
+        return {}
+    chunks = iter_log_chunks(path, columns)
+    if rows is None:
+        parts: dict[str, list[np.ndarray]] = {c: [] for c in columns}
+        for chunk in chunks:
+            for c in columns:
+                parts[c].append(chunk[c])
+        return {c: np.concatenate(v) if v else np.empty(0) for c, v in parts.items()}
+    log = {c: np.empty(rows) for c in columns}
+    n = 0
+    for chunk in chunks:
+        m = chunk[columns[0]].size
+        for c in columns:
+            if n + m > log[c].size:                  # more rows than expected: grow
+                log[c] = np.concatenate([log[c][:n], chunk[c]])
+            else:
+                log[c][n:n + m] = chunk[c]
+        n += m
+    return {c: a[:n] for c, a in log.items()}
+
+
 def read_log(path: str | Path) -> dict[str, np.ndarray]:
     """Read a ``log.csv`` back as ``{column: array}``."""
     with open(path, newline="", encoding="utf-8") as fh:
-        reader = csv.reader(fh)
-        header = next(reader)
-        rows = [[float(v) for v in row] for row in reader if row]
-    a = np.asarray(rows, float).reshape(-1, len(header))
-    return {k: a[:, i] for i, k in enumerate(header)}
+        header = next(csv.reader([fh.readline()]), [])
+    return read_columns(path, header)

@@ -11,6 +11,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from .cli_common import add_scenario_argument, parse_list
+from .controllers.registry import names
 from .errors import ConfigError
 
 DEFAULT_BASELINES = "tests/baselines"
@@ -23,7 +25,8 @@ def add_regress_commands(sub: argparse._SubParsersAction) -> None:
                                    ".json). Exit 1 when a metric got worse beyond its tolerance.")
     p.add_argument("--update", action="store_true", help="rewrite the baselines from these runs and show the diff")
     p.add_argument("--controllers", default=None, metavar="A,B",
-                   help="closed-loop controllers (default odrc,lqr,pid); manoeuvre scenarios run their own")
+                   help=f"closed-loop controllers (default {','.join(names(in_suite=True))}); manoeuvre scenarios "
+                        f"run their own")
     p.add_argument("--scenarios", default=None, metavar="A,B",
                    help="scenario names or files (default: the cases that have baselines; with --update: all shipped)")
     p.add_argument("--baselines", default=DEFAULT_BASELINES, metavar="DIR",
@@ -39,10 +42,7 @@ def add_regress_commands(sub: argparse._SubParsersAction) -> None:
                                    "(stop included), lists a,b,c, or one value; an option left out takes the base "
                                    "scenario's value. Directions in degrees relative to the heading: wave 0 = "
                                    "following sea, 180 = head sea; current = where the water flows to.")
-    from .cli import _add_scenario
-
-    _add_scenario(p)
-    p.set_defaults(scenario="moderate")
+    add_scenario_argument(p, default="moderate")
     p.add_argument("--hs", default=None, metavar="RANGE", help="significant wave height H1/3 (m), e.g. 0:6:0.5")
     p.add_argument("--wave-dir", default=None, metavar="RANGE", help="wave direction rel. to heading (deg), e.g. 0:330:30")
     p.add_argument("--current", default=None, metavar="RANGE", help="current speed (m/s)")
@@ -73,7 +73,7 @@ def add_regress_commands(sub: argparse._SubParsersAction) -> None:
 
 
 def _positive_workers(n: int | None) -> int:
-    from .regress import default_workers
+    from .process_pool import default_workers
 
     if n is None:
         return default_workers()
@@ -83,16 +83,19 @@ def _positive_workers(n: int | None) -> int:
 
 
 def _regress(args: argparse.Namespace) -> int:
-    from . import regress
+    from .regress.baselines import update_baseline
+    from .regress.cases import select_cases
+    from .regress.report import format_report, summary
+    from .regress.suite import run_regression
 
     workers = _positive_workers(args.workers)
-    ctrls = regress.parse_list("--controllers", args.controllers) if args.controllers else None
-    scens = regress.parse_list("--scenarios", args.scenarios) if args.scenarios else None
+    ctrls = parse_list("--controllers", args.controllers) if args.controllers else None
+    scens = parse_list("--scenarios", args.scenarios) if args.scenarios else None
     base_dir = Path(args.baselines)
     if not args.update and not base_dir.is_dir():
         raise ConfigError(f"--baselines = {args.baselines!r}: no such folder; expected the baseline folder "
                           f"(run from the repository root, or odrc regress --update to create it)")
-    cases = regress.select_cases(base_dir, scens, ctrls, all_shipped=args.update)
+    cases = select_cases(base_dir, scens, ctrls, all_shipped=args.update)
     if not cases:
         raise ConfigError(f"--baselines = {args.baselines!r}: no baseline files (<scenario>__<controller>.json) "
                           f"match; expected some, or odrc regress --update to write them")
@@ -105,18 +108,18 @@ def _regress(args: argparse.Namespace) -> int:
         state = "error" if res.error else res.metrics.get("status")
         print(f"  [{done[0]:>3}/{len(cases)}] {res.case.label} ({state}, {res.wall_s:.1f} s)", file=sys.stderr)
 
-    out = regress.run_regression(cases, base_dir, workers, args.keep, on_result=tick)
+    out = run_regression(cases, base_dir, workers, args.keep, on_result=tick)
     if args.update:
         print("compared with the baselines as they were before --update:\n")
     for rep in out.reports:
-        print(regress.format_report(rep, args.only_changes))
+        print(format_report(rep, args.only_changes))
         print()
-    print(regress.summary(out.reports, out.wall_s))
+    print(summary(out.reports, out.wall_s))
     if not args.update:
         return out.exit_code
     print("\n--update:")
     for rep in out.reports:
-        what, diff = regress.update_baseline(rep.result, base_dir)
+        what, diff = update_baseline(rep.result, base_dir)
         print(f"  {rep.case.key}.json: {what}")
         if diff:
             print(diff, end="" if diff.endswith("\n") else "\n")
@@ -124,7 +127,6 @@ def _regress(args: argparse.Namespace) -> int:
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from . import regress
     from .scenario import load_scenario
     from .sweep import plots
     from .sweep.engine import run_sweep
@@ -133,7 +135,7 @@ def _sweep(args: argparse.Namespace) -> int:
 
     sc = load_scenario(args.scenario)
     workers = _positive_workers(args.workers)
-    ctrls = regress.parse_list("--controllers", args.controllers)
+    ctrls = parse_list("--controllers", args.controllers)
     grid = grid_from_options(sc, controllers=ctrls, duration_s=args.duration, hs=args.hs, wave_dir=args.wave_dir,
                              current=args.current, current_dir=args.current_dir, seeds=args.seeds,
                              seed_base=args.seed_base)
@@ -170,11 +172,10 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _sweep_plot(args: argparse.Namespace) -> int:
-    from . import regress
     from .sweep import plots
     from .sweep.results import read_rows
 
-    pair = regress.parse_list("--pair", args.pair)
+    pair = parse_list("--pair", args.pair)
     if len(pair) != 2:
         raise ConfigError(f"--pair = {args.pair!r}: expected two controllers A,B")
     rows = read_rows(args.csv)

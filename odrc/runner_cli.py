@@ -1,37 +1,44 @@
-"""``odrc run`` and ``odrc view``: the runtime commands (they import MuJoCo, the math CLI does not)."""
+"""``odrc run``, ``odrc compare`` and ``odrc view``: the runtime commands (they import MuJoCo,
+the math CLI does not).
+
+The controller choices come from :mod:`odrc.controllers.registry`: every in-process name, plus
+the external pilots whose :class:`~odrc.cli_common.PeerPilot` the command line was given.
+"""
 
 from __future__ import annotations
 
 import argparse
 import os
 import sys
+from typing import Sequence
 
-from hil.placement import AUTOPILOT_CPU_CHOICES
-
+from .cli_common import PeerPilot, add_scenario_argument, check_duration
+from .controllers.registry import IN_PROCESS_NAMES, REGISTRY
 from .errors import ConfigError
 
-RUN_CONTROLLERS = ("odrc", "odrc-oracle", "lqr", "pid", "step", "zigzag", "zigzag10", "zigzag20", "mavlink")
+#: Command-line shorthands: the generic zig-zag needs angles the command line does not take.
+ALIASES: dict[str, str] = {"zigzag": "zigzag10"}
 
 
-def add_run_commands(sub: argparse._SubParsersAction) -> None:
-    from .cli import _add_scenario
-
+def add_run_commands(sub: argparse._SubParsersAction, peers: Sequence[PeerPilot] = ()) -> None:
+    """Register ``run``, ``compare`` and ``view``; ``peers`` are the external pilots ``run`` offers."""
+    for peer in peers:
+        if peer.name not in REGISTRY or REGISTRY[peer.name].in_process:
+            raise ValueError(f"peer pilot {peer.name!r}: expected a registry entry without a builder")
     p = sub.add_parser("run", help="run a scenario headless: log.csv, metrics.json and figures")
-    _add_scenario(p)
-    p.add_argument("--controller", choices=RUN_CONTROLLERS, default=None,
-                   help="controller (default: the scenario's run.controller); zigzag = zigzag10; "
-                        "mavlink = our autopilot in a second process over MAVLink")
+    add_scenario_argument(p)
+    shorthands = "".join(f"; {a} = {n}" for a, n in ALIASES.items())
+    p.add_argument("--controller", choices=IN_PROCESS_NAMES + tuple(peer.name for peer in peers), default=None,
+                   help="controller (default: the scenario's run.controller)" + shorthands
+                        + "".join(f"; {peer.name} = {peer.help}" for peer in peers))
     p.add_argument("--duration", type=float, default=None, metavar="S", help="simulated seconds")
     p.add_argument("--seed", type=int, default=None, metavar="N", help="run seed (waves, current, sensors)")
     p.add_argument("--out", default=None, metavar="DIR", help="output folder (default runs/<scenario>-<time>)")
-    p.add_argument("--state", choices=("truth", "estimated"), default="truth",
-                   help="with --controller mavlink: what the autopilot sees")
-    p.add_argument("--autopilot-cpu", choices=AUTOPILOT_CPU_CHOICES, default="same",
-                   help="with --controller mavlink: same = the autopilot shares the bridge's CPU (strict "
-                        "lockstep alternates; about 2x the round trips on a VM), any = the OS decides")
+    for peer in peers:
+        peer.add_options(p)
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     p.add_argument("--quiet", action="store_true", help="no progress and no summary")
-    p.set_defaults(handler=_run)
+    p.set_defaults(handler=_run, peers={peer.name: peer for peer in peers})
 
     p = sub.add_parser("compare", help="several controllers on the same scenarios and seed, side by side")
     p.add_argument("--scenarios", default="paper,waves", help="comma-separated names or files")
@@ -43,8 +50,8 @@ def add_run_commands(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(handler=_compare)
 
     p = sub.add_parser("view", help="open MuJoCo's interactive viewer on a running scenario")
-    _add_scenario(p)
-    p.add_argument("--controller", choices=RUN_CONTROLLERS[:-1], default=None)
+    add_scenario_argument(p)
+    p.add_argument("--controller", choices=IN_PROCESS_NAMES, default=None)
     p.add_argument("--duration", type=float, default=None, metavar="S")
     p.set_defaults(handler=_view)
 
@@ -56,17 +63,11 @@ def _run(args: argparse.Namespace) -> int:
     sc = load_scenario(args.scenario)
     if args.seed is not None and args.seed < 0:
         raise ConfigError(f"--seed = {args.seed}: expected an integer >= 0")
-    if args.duration is not None and not args.duration > 0:
-        raise ConfigError(f"--duration = {args.duration}: expected a number of seconds > 0")
-    controller = "zigzag10" if args.controller == "zigzag" else args.controller
-    if controller == "mavlink":
-        try:
-            from hil.cli import run_mavlink
-        except ImportError as exc:
-            raise ConfigError(f"--controller mavlink: the MAVLink bridge is not available ({exc})") from None
-        result = run_mavlink(sc, state=args.state, duration_s=args.duration, out_dir=args.out, seed=args.seed,
-                             plots=not args.no_plots, progress=None if not args.quiet else False,
-                             autopilot_cpu=args.autopilot_cpu)
+    check_duration("--duration", args.duration)
+    controller = ALIASES.get(args.controller, args.controller)
+    peer = args.peers.get(controller or sc.sections["run"]["controller"])
+    if peer is not None:
+        result = peer.run(sc, args)
     else:
         result = run_scenario(sc, controller=controller, duration_s=args.duration, seed=args.seed,
                               out_dir=args.out, plots=not args.no_plots,
@@ -80,11 +81,10 @@ def _compare(args: argparse.Namespace) -> int:
     from .controller_comparison import compare, format_table
 
     controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
-    bad = [c for c in controllers if c not in RUN_CONTROLLERS[:-1]]
+    bad = [c for c in controllers if c not in IN_PROCESS_NAMES]
     if bad:
-        raise ConfigError(f"--controllers: {bad[0]!r} is not one of {', '.join(RUN_CONTROLLERS[:-1])}")
-    if args.duration is not None and not args.duration > 0:
-        raise ConfigError(f"--duration = {args.duration}: expected a number of seconds > 0")
+        raise ConfigError(f"--controllers: {bad[0]!r} is not one of {', '.join(IN_PROCESS_NAMES)}")
+    check_duration("--duration", args.duration)
     rows = compare([s.strip() for s in args.scenarios.split(",") if s.strip()], controllers,
                    duration_s=args.duration, seed=args.seed, out_dir=args.out)
     print(format_table(rows, markdown=args.markdown))
@@ -106,5 +106,5 @@ def _view(args: argparse.Namespace) -> int:
     from .viewer import view_scenario
     from .scenario import load_scenario
 
-    controller = "zigzag10" if args.controller == "zigzag" else args.controller
+    controller = ALIASES.get(args.controller, args.controller)
     return view_scenario(load_scenario(args.scenario), controller=controller, duration_s=args.duration)

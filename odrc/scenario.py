@@ -21,36 +21,30 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .errors import ConfigError
+from .controllers.registry import CONTROLLER_NAMES
+from .errors import ConfigError, check_range, range_text
 
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover
     import tomli as tomllib
 
+_Check = Callable[[str, Any], Any]
 
-def _num(lo=None, hi=None, lo_open=False, hi_open=False):
+
+def _num(lo=None, hi=None, lo_open=False, hi_open=False) -> _Check:
     def check(key, v):
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise ConfigError(f"{key} = {v!r}: expected a number in {_rng(lo, hi, lo_open, hi_open)}")
-        x = float(v)
-        bad = not math.isfinite(x) or (lo is not None and (x <= lo if lo_open else x < lo)) \
-            or (hi is not None and (x >= hi if hi_open else x > hi))
-        if bad:
-            raise ConfigError(f"{key} = {v!r}: expected a number in {_rng(lo, hi, lo_open, hi_open)}")
-        return x
+        return check_range(key, v, lo, hi, low_open=lo_open, high_open=hi_open, strict=True)
     return check
 
 
-def _int(lo=None, hi=None):
+def _int(lo=None, hi=None) -> _Check:
     def check(key, v):
-        if isinstance(v, bool) or not isinstance(v, int) or (lo is not None and v < lo) or (hi is not None and v > hi):
-            raise ConfigError(f"{key} = {v!r}: expected an integer in {_rng(lo, hi, False, False)}")
-        return int(v)
+        return check_range(key, v, lo, hi, integer=True)
     return check
 
 
-def _choice(*options):
+def _choice(*options) -> _Check:
     def check(key, v):
         if v not in options:
             raise ConfigError(f"{key} = {v!r}: expected one of {', '.join(options)}")
@@ -64,18 +58,18 @@ def _text(key, v):
     return v
 
 
-def _numlist(length=None, lo=None, hi=None, minlen=0):
+def _numlist(length=None, lo=None, hi=None, minlen=0) -> _Check:
     elem = _num(lo, hi)
 
     def check(key, v):
         what = f"a list of {length} numbers" if length else f"a list of at least {minlen} numbers"
         if not isinstance(v, list) or (length is not None and len(v) != length) or len(v) < minlen:
-            raise ConfigError(f"{key} = {v!r}: expected {what}" + (f" in {_rng(lo, hi, False, False)}" if lo is not None or hi is not None else ""))
+            raise ConfigError(f"{key} = {v!r}: expected {what}" + (f" in {range_text(lo, hi)}" if lo is not None or hi is not None else ""))
         return [elem(f"{key}[{i}]", x) for i, x in enumerate(v)]
     return check
 
 
-def _optional(inner):
+def _optional(inner) -> _Check:
     def check(key, v):
         return None if v is None else inner(key, v)
     return check
@@ -86,8 +80,8 @@ def _steps(key, v):
         raise ConfigError(f"{key} = {v!r}: expected a list of [time_s, heading_deg] pairs")
     out, last = [], -math.inf
     for i, (t, h) in enumerate(v):
-        t = _num(0.0)(f"{key}[{i}][0]", t)
-        h = _num(-360.0, 360.0)(f"{key}[{i}][1]", h)
+        t = check_range(f"{key}[{i}][0]", t, 0.0, strict=True)
+        h = check_range(f"{key}[{i}][1]", h, -360.0, 360.0, strict=True)
         if t <= last:
             raise ConfigError(f"{key}[{i}][0] = {t!r}: expected times in increasing order")
         last = t
@@ -95,13 +89,6 @@ def _steps(key, v):
     return out
 
 
-def _rng(lo, hi, lo_open, hi_open) -> str:
-    a = "(-inf" if lo is None else ("(" if lo_open else "[") + f"{lo:g}"
-    b = "inf)" if hi is None else f"{hi:g}" + (")" if hi_open else "]")
-    return f"{a}, {b}"
-
-
-_Check = Callable[[str, Any], Any]
 #: Every section, key, check and default a scenario may hold.  None means "not set".
 SCHEMA: dict[str, dict[str, tuple[_Check, Any]]] = {
     "": {
@@ -177,7 +164,7 @@ SCHEMA: dict[str, dict[str, tuple[_Check, Any]]] = {
     },
     "run": {
         "duration_s": (_num(0.0, 86400.0, lo_open=True), 100.0),
-        "controller": (_text, "odrc"),
+        "controller": (_choice(*CONTROLLER_NAMES), "odrc"),
         "seed": (_int(0, 2**31 - 1), 0),
     },
 }

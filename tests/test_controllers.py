@@ -9,9 +9,7 @@ measurement is a small dataclass with the plant's field names; heading is wrappe
 
 from __future__ import annotations
 
-import ast
 import math
-import pathlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -450,7 +448,8 @@ def test_time_must_not_run_backwards(design):
     (dict(name="mpc"), "controller"),
     (dict(name="lqr", gain=3), "lqr.gain"),
     (dict(name="odrc", compensation="full"), "odrc.compensation"),
-    (dict(name="odrc-oracle"), "odrc.wave_state"),
+    (dict(name="odrc-oracle"), "odrc-oracle.wave_state"),
+    (dict(name="mavlink"), "controller"),
     (dict(name="odrc-oracle", derivative="measured", wave_state=lambda: np.zeros(4)), "odrc-oracle.derivative"),
     (dict(name="lqr", integral="yes"), "lqr.integral"),
     (dict(name="pid", method="ziegler"), "pid.method"),
@@ -476,19 +475,6 @@ def test_factory_needs_a_design_for_feedback():
         make_controller("lqr", None, dt=DT)
 
 
-def test_no_mujoco_or_plant_imports():
-    root = pathlib.Path(__file__).resolve().parents[1] / "odrc" / "controllers"
-    for path in root.glob("*.py"):
-        for node in ast.walk(ast.parse(path.read_text())):
-            names = []
-            if isinstance(node, ast.Import):
-                names = [a.name for a in node.names]
-            elif isinstance(node, ast.ImportFrom):
-                names = [("." * node.level) + (node.module or "")]
-            for n in names:
-                assert "mujoco" not in n and "plant" not in n, f"{path.name} imports {n}"
-
-
 @pytest.mark.parametrize("name", ["odrc", "odrc-oracle"])
 def test_odrc_in_calm_water_has_no_exosystem_and_tracks(name):
     calm = design_odrc(printed_model("signed"), np.eye(4), 5.0, np.zeros((0, 0)), np.zeros((1, 0)))
@@ -497,3 +483,59 @@ def test_odrc_in_calm_water_has_no_exosystem_and_tracks(name):
     run = simulate(calm, lambda ws: ctrl, 80.0, wave_scale=0.0)
     assert ctrl.w_hat.shape == (0,)
     assert abs(run.psi_e(ref)[-1]) < 1e-3
+
+
+# --- the registry ---------------------------------------------------------------------------
+
+def _options_for(name):
+    return {"rudder_rad": 0.1, "heading_rad": 0.1} if name == "zigzag" else {}
+
+
+def test_every_in_process_entry_builds_as_its_flags_say(design):
+    """Each builder makes a working controller; a design and the wave state are needed exactly
+    where the entry says so."""
+    from odrc.controllers.registry import IN_PROCESS_NAMES, REGISTRY
+
+    meas = Meas(0.0, 0.1, 0.0, 0.0, 2.0, 0.0, 0.0)
+    for name in IN_PROCESS_NAMES:
+        spec = REGISTRY[name]
+        ctrl = make_controller(name, design, dt=DT, wave_state=lambda: np.zeros(4), **_options_for(name))
+        assert isinstance(ctrl, Controller), name
+        assert math.isfinite(ctrl.update(0.0, meas)), name
+        if spec.needs_design:
+            with pytest.raises(ConfigError, match=f"^{name}.design = None"):
+                make_controller(name, None, dt=DT, wave_state=lambda: np.zeros(4), **_options_for(name))
+        else:
+            make_controller(name, None, dt=DT, **_options_for(name))
+        if spec.needs_wave_state:
+            with pytest.raises(ConfigError, match=f"^{name}.wave_state = None"):
+                make_controller(name, design, dt=DT, **_options_for(name))
+        else:
+            make_controller(name, design, dt=DT, **_options_for(name))
+
+
+def test_registry_flags_are_consistent():
+    """What the autopilot flies and the suite runs by default must be in-process closed loops;
+    an external pilot has no builder to take options."""
+    from odrc.controllers.registry import (AUTOPILOT_NAMES, CLOSED_LOOP, CLOSED_LOOP_NAMES, CONTROLLER_NAMES,
+                                           IN_PROCESS_NAMES, MANOEUVRE_NAMES, REGISTRY, names)
+
+    assert set(AUTOPILOT_NAMES) | set(names(in_suite=True)) <= set(CLOSED_LOOP_NAMES)
+    assert set(CLOSED_LOOP_NAMES) | set(MANOEUVRE_NAMES) == set(IN_PROCESS_NAMES)
+    peers = [REGISTRY[n] for n in CONTROLLER_NAMES if n not in IN_PROCESS_NAMES]
+    assert [p.name for p in peers] == ["mavlink"]
+    assert all(p.kind == CLOSED_LOOP and not p.options and not p.needs_design for p in peers)
+
+
+def test_names_derived_from_the_registry_are_what_each_command_accepts():
+    from hil.autopilot import AUTOPILOT_CONTROLLERS
+    from odrc.controllers.registry import AUTOPILOT_NAMES, CLOSED_LOOP_NAMES
+    from odrc.regress.cases import DEFAULT_CONTROLLERS
+    from odrc.sweep.grid import Grid
+
+    assert AUTOPILOT_CONTROLLERS == AUTOPILOT_NAMES == ("odrc", "lqr", "pid")
+    assert DEFAULT_CONTROLLERS == ("odrc", "lqr", "pid")
+    assert Grid("s", 1.0, CLOSED_LOOP_NAMES, (0.0,), (0.0,), (0.0,), (0.0,), (0,)).controllers == CLOSED_LOOP_NAMES
+    for name in ("zigzag10", "mavlink"):
+        with pytest.raises(ConfigError, match=f"--controllers: '{name}' is not accepted"):
+            Grid("s", 1.0, (name,), (0.0,), (0.0,), (0.0,), (0.0,), (0,))

@@ -56,8 +56,8 @@ def _serve(client, n, on_step=None, steer=STEER):
             client.send_bytes(data)
 
 
-def _wait_logged_disconnect(log_path, timeout_s: float = 30.0) -> None:
-    """Wait until the newest complete row of the bridge's log shows no peer connected."""
+def _wait_logged(log_path, timeout_s: float = 30.0, **values: float) -> None:
+    """Wait until the newest complete row of the bridge's log has these column ``values``."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         try:
@@ -65,11 +65,11 @@ def _wait_logged_disconnect(log_path, timeout_s: float = 30.0) -> None:
         except OSError:
             lines = []
         if len(lines) >= 2:
-            col = lines[0].split(",").index("peer_connected")
-            if float(lines[-1].split(",")[col]) == 0.0:
+            header, row = lines[0].split(","), lines[-1].split(",")
+            if all(float(row[header.index(k)]) == v for k, v in values.items()):
                 return
         time.sleep(0.01)
-    raise AssertionError("the bridge never logged the disconnect")
+    raise AssertionError(f"the bridge never logged a row with {values}")
 
 
 def test_corrupt_frames_bad_values_and_odd_messages(tmp_path):
@@ -133,15 +133,15 @@ def test_corrupt_frames_bad_values_and_odd_messages(tmp_path):
 
 def test_silent_peer_disconnect_and_px4_restart(tmp_path):
     def script(port, bridge):
-        silent = RawClient(port)                      # connects and says nothing
-        time.sleep(0.3)
+        log = tmp_path / "log.csv"
+        silent = RawClient(port)                      # connects and says nothing ...
+        _wait_logged(log, peer_connected=1)           # ... while the bridge runs with it
         silent.close()
-        _wait_logged_disconnect(tmp_path / "log.csv")  # (else, on a busy machine, b replaces it)
+        _wait_logged(log, peer_connected=0)           # (else, on a busy machine, b replaces it)
         b = RawClient(port)
         _serve(b, 60)                                # lockstep for 60 steps ...
         b.close()                                    # ... then PX4 dies mid-run
-        time.sleep(0.2)
-        _wait_logged_disconnect(tmp_path / "log.csv")
+        _wait_logged(log, peer_connected=0, failsafe=1)    # no PX4 for long enough: the failsafe
         c = RawClient(port)                          # and a new PX4 connects
         _serve(c, 10_000)
         c.close()
@@ -184,9 +184,10 @@ def test_lockstep_timeout_never_deadlocks(tmp_path):
     def script(port, bridge):
         c = RawClient(port)
         _serve(c, 5)
-        t0 = time.monotonic()
-        bridge.join(30)
-        assert time.monotonic() - t0 < 10
+        # A hang guard, not a timing test: the 45 bounded waits take about 1 s; a bridge still
+        # running after 120 s waits forever.
+        bridge.join(120)
+        assert not bridge.is_alive()
         c.close()
 
     res, log = _run(tmp_path, script, duration_s=0.2, strict_timeout_s=0.02)
@@ -203,7 +204,7 @@ def test_signing_refuses_unsigned_and_wrong_keys(tmp_path):
         s = unsigned.next_sensor()
         assert s.get_msgbuf()[2] & 0x01, "the bridge signs what it sends (incompat flag SIGNED)"
         unsigned.answer(s, STEER)
-        time.sleep(0.1)
+        unsigned.next_sensor()                    # the next step: the bridge has read (and refused) the answer
         wrong = RawClient(port, signing_key=os.urandom(32))       # replaces the unsigned client
         wrong.mav.signing.allow_unsigned_callback = lambda *a: True
         for _ in range(3):

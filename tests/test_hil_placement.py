@@ -87,8 +87,10 @@ def test_ties_are_spread_by_process_id(monkeypatch):
 def test_without_proc_stat_there_is_no_wait(monkeypatch):
     monkeypatch.setattr(placement, "_idle_ticks", lambda: {})
     t0 = time.monotonic()
-    assert idlest_cpu([0, 1], window_s=5.0) in (0, 1)
-    assert time.monotonic() - t0 < 1.0
+    assert idlest_cpu([0, 1], window_s=600.0) in (0, 1)
+    # A hang guard, not a timing test: the answer takes microseconds, waiting the window
+    # would take 600 s; 60 s is far above the one and far below the other.
+    assert time.monotonic() - t0 < 60.0
 
 
 def test_a_refused_affinity_runs_unpinned(monkeypatch):

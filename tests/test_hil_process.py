@@ -4,6 +4,7 @@ autopilot's ground-station link (arming, heading change) works over UDP."""
 import json
 import math
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -14,7 +15,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hil.link import free_tcp_port
 from odrc.recorder import read_log
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -39,6 +39,21 @@ def _wait_rows(path: Path, n: int, proc, timeout=60.0):
         assert proc.poll() is None, f"exited early with {proc.returncode}"
         assert time.monotonic() < deadline, "no log rows"
         time.sleep(0.05)
+
+
+def _listening_port(bridge, timeout=60.0) -> int:
+    """The port a bridge started with ``--listen tcp:127.0.0.1:0`` bound (from its stderr)."""
+    deadline = time.monotonic() + timeout
+    seen = []
+    while time.monotonic() < deadline:
+        line = bridge.stderr.readline()           # the bridge says where it waits, then waits
+        if not line:
+            break
+        seen.append(line)
+        m = re.search(r"waiting for a simulator client on tcp:127\.0\.0\.1:(\d+)", line)
+        if m:
+            return int(m.group(1))
+    raise AssertionError(f"the bridge did not say where it listens: {''.join(seen)!r}")
 
 
 def _read_tlog(path: Path) -> dict:
@@ -82,11 +97,11 @@ def test_sigterm_on_odrc_run_mavlink_keeps_the_logs(tmp_path):
 
 def test_sigterm_on_odrc_hil_with_a_separate_autopilot(tmp_path):
     out = tmp_path / "hil"
-    port = free_tcp_port()
     bridge = subprocess.Popen([sys.executable, "-m", "hil", "hil", "--scenario", "paper", "--listen",
-                               f"tcp:127.0.0.1:{port}", "--lockstep", "strict", "--duration", "1000", "--out",
+                               "tcp:127.0.0.1:0", "--lockstep", "strict", "--duration", "1000", "--out",
                                str(out), "--quiet", "--no-plots", "--first-actuator-wait", "5"],
                               env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    port = _listening_port(bridge)
     ap = subprocess.Popen([sys.executable, "-m", "hil", "autopilot", "--scenario", "paper", "--connect",
                            f"tcp:127.0.0.1:{port}", "--gcs", "none"], env=_env(), stdout=subprocess.PIPE,
                           stderr=subprocess.PIPE, text=True)
@@ -146,11 +161,11 @@ def test_gcs_link_arms_and_changes_heading(tmp_path):
 
     gcs = Gcs()
     out = tmp_path / "gcs"
-    port = free_tcp_port()
     bridge = subprocess.Popen([sys.executable, "-m", "hil", "hil", "--scenario", "calm", "--listen",
-                               f"tcp:127.0.0.1:{port}", "--lockstep", "off", "--speed", "10", "--duration", "60",
+                               "tcp:127.0.0.1:0", "--lockstep", "off", "--speed", "10", "--duration", "60",
                                "--out", str(out), "--quiet", "--no-plots"], env=_env(),
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    port = _listening_port(bridge)
     ap = subprocess.Popen([sys.executable, "-m", "hil", "autopilot", "--scenario", "calm", "--connect",
                            f"tcp:127.0.0.1:{port}", "--gcs", f"udp:127.0.0.1:{gcs.port}", "--no-arm"], env=_env(),
                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

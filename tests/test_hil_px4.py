@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from hil.bridge import BridgeConfig
-from hil.link import free_tcp_port
+from hil.link import reserve_tcp_port
 from hil.protocol import TIME_OFFSET_US
 from hil.testing import BridgeThread, FakePx4
 from odrc.recorder import read_log
@@ -21,14 +21,15 @@ TARGET = math.radians(30.0)
 def px4_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("px4")
     sc = load_scenario("calm")     # coefficient model: a positive rudder turns to PORT
-    port = free_tcp_port()
+    sock = reserve_tcp_port()      # bound, not listening: connects are refused until the bridge listens
+    port = sock.getsockname()[1]
     px4 = FakePx4(port, psi_ref_rad=TARGET, kp=2.0)
     px4.start()                    # before the bridge listens: PX4 retries its connect
     deadline = time.monotonic() + 10.0
     while px4.log.connect_attempts < 2 and time.monotonic() < deadline:
         time.sleep(0.001)          # let it be refused at least once, however busy the machine
     cfg = BridgeConfig(port=port, lockstep="bounded", speed_factor=math.inf, connect_timeout_s=30.0)
-    bridge = BridgeThread(sc, cfg, duration_s=40.0, out_dir=out, plots=True)
+    bridge = BridgeThread(sc, cfg, duration_s=40.0, out_dir=out, plots=True, listener=sock)
     bridge.start()
     result = bridge.finish()
     px4.join(10)

@@ -244,6 +244,30 @@ def test_endpoints():
     assert not is_loopback("0.0.0.0") and not is_loopback("192.168.1.2")
 
 
+def test_a_reserved_port_is_ours_and_refuses_connects_until_the_bridge_listens():
+    import socket
+
+    from hil.bridge import BridgeConfig, HilBridge
+    from hil.link import reserve_tcp_port
+
+    sock = reserve_tcp_port()
+    port = sock.getsockname()[1]
+    with pytest.raises(ConnectionRefusedError):
+        socket.create_connection(("127.0.0.1", port), timeout=5.0).close()
+    other = socket.socket()
+    other.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    with pytest.raises(OSError):                   # nobody else can take it meanwhile
+        other.bind(("127.0.0.1", port))
+    other.close()
+    bridge = HilBridge(BridgeConfig(port=0), listener=sock)
+    try:
+        assert bridge.open() == port
+        socket.create_connection(("127.0.0.1", port), timeout=5.0).close()    # now it listens
+    finally:
+        bridge.close()
+    assert sock.fileno() == -1                     # the bridge owned it and closed it
+
+
 # -- estimator -----------------------------------------------------------------------------------
 def test_heading_filter_converges_and_removes_gyro_bias():
     psi_true, bias = 2.0, 2e-3

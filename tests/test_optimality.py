@@ -122,3 +122,15 @@ def test_smoothed_signed_basis_derivatives():
     # within G eps^2 of the exact signed basis
     exact = np.stack([v * abs(v), r * abs(r), v * abs(r), abs(v) * r], axis=-1)
     assert np.max(np.abs(phi - exact)) <= eps**2
+
+
+def test_newton_agrees_with_the_converged_paper_iteration(case):
+    """Where (25)-(26) converge (f scaled by 0.3), Newton's method on C finds the same law."""
+    from odrc.compensation import solve_compensation
+
+    d, opt, res, laws = case
+    nw = solve_compensation(d, X0, W0, HORIZON_S, 0.01, method="newton")
+    assert nw.converged and np.all(np.diff(nw.C) <= 0)
+    assert abs(nw.J[-1] - laws[-1].J) / laws[-1].J < 1e-4
+    assert abs(nw.C[-1] - opt.cost) / opt.cost < 1e-4
+    assert np.max(np.abs(nw.x[-1] - res.x[-1])) < 1e-3

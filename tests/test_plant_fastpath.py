@@ -2,8 +2,9 @@
 
 Same scenarios run with ``PlantConfig.callback = "python"`` and ``"compiled"``; the state
 after every physics step (qpos, qvel, act, qacc, qfrc_applied, unwrapped heading, S, d) must
-agree to 1e-12 over the first second and 1e-9 over 100 s (in practice they are bit for bit
-equal).  Needs numba (test extra): these tests fail, not skip, without it.
+agree bit for bit over 100 s.  Both run the same source, odrc.plant.kernel: these tests check
+that numba compiles it to the same bits, and the kernel's clock against MuJoCo's.  Needs
+numba (test extra): these tests fail, not skip, without it.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from __future__ import annotations
 import ctypes
 import dataclasses
 import math
+import warnings
 
 import mujoco
 import numpy as np
@@ -18,9 +20,9 @@ import pytest
 
 from conftest import zigzag
 from odrc.current import CurrentConfig
-from odrc.errors import ConfigError
+from odrc.errors import ConfigError, SimulationError
 from odrc.model import HULL_MASS_KG, coefficient_model, printed_model
-from odrc.plant import Plant, PlantBusyError, PlantConfig, WaveConfig, fastpath
+from odrc.plant import Plant, PlantBusyError, PlantConfig, WaveConfig, fastpath, kernel
 from odrc.plant.hydro import Hydrodynamics
 from odrc.waves import froude_krylov_gains
 
@@ -69,7 +71,7 @@ def trajectory(cfg, logic, t_end, per_control=10):
         hy, d = plant._hydro, plant.data
         n_control = int(round(t_end / (plant.dt * per_control)))
         state = lambda: np.concatenate([d.qpos, d.qvel, d.act, d.qacc, d.qfrc_applied,  # noqa: E731
-                                        [d.time, plant._psi_unwrapped, hy.S, hy.d]])
+                                        [d.time, hy.state[kernel.PSI_U], hy.S, hy.d]])
         for k in range(n_control):
             cmd = logic(plant.measurement())
             if k % 2:   # several physics steps per call: compared at the end of the call
@@ -89,11 +91,10 @@ def compare(cfg, logic_factory, t_end):
     ref = trajectory(dataclasses.replace(cfg, callback="python"), logic_factory(), t_end)
     fast = trajectory(dataclasses.replace(cfg, callback="compiled"), logic_factory(), t_end)
     assert len(ref) == len(fast)
-    n_first = int(round(1.0 / cfg.physics_dt_s))
-    err = np.array([float(np.max(np.abs(a - b) / np.maximum(1.0, np.abs(a)))) for a, b in zip(ref, fast)])
-    assert err[:n_first].max() <= 1e-12, err[:n_first].max()
-    assert err.max() <= 1e-9, (int(err.argmax()), err.max())
-    return ref, err
+    # the same kernel source, compiled or not: bit for bit (the bits, so -0.0 == 0.0 is not enough)
+    differ = [i for i, (a, b) in enumerate(zip(ref, fast)) if a.tobytes() != b.tobytes()]
+    assert not differ, (differ[0], ref[differ[0]] - fast[differ[0]])
+    return ref
 
 
 def test_numba_is_installed_for_these_tests():
@@ -112,9 +113,36 @@ def test_callback_selection_and_config():
 def test_without_numba_auto_is_python_and_compiled_raises(monkeypatch):
     monkeypatch.setattr(fastpath, "_NUMBA_ERROR", "ModuleNotFoundError: No module named 'numba'")
     mdl = printed_model()
-    assert type(Plant(PlantConfig(mdl))._hydro) is Hydrodynamics
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")     # numba is optional: no warning for its absence
+        assert type(Plant(PlantConfig(mdl))._hydro) is Hydrodynamics
     with pytest.raises(fastpath.FastPathUnavailable, match="needs numba"):
         Plant(PlantConfig(mdl, callback="compiled"))
+
+
+def test_auto_falls_back_to_python_with_one_warning_line(monkeypatch, tmp_path):
+    """numba present, but the compiled callback cannot be set up (no libmujoco next to the
+    bindings, as in a broken install): "auto" warns once and runs the Python callback."""
+    monkeypatch.setattr(fastpath, "_compiled", None)            # not built yet in this process
+    monkeypatch.setattr(mujoco, "__file__", str(tmp_path / "__init__.py"))
+    cfg = PlantConfig(coefficient_model(), wave=WaveConfig((0.6,), (4000.0,), encounter="follow"))
+    with pytest.warns(RuntimeWarning) as record:
+        plant = Plant(cfg)
+    assert len(record) == 1
+    msg = str(record[0].message)
+    assert "\n" not in msg and "using the Python one" in msg and "no libmujoco" in msg
+    assert type(plant._hydro) is Hydrodynamics and fastpath._compiled is None
+    with plant:
+        assert mujoco.get_mjcb_control() is plant._hydro.callback
+        plant.step(0.2, 300)
+        got = plant.measurement()
+    with pytest.raises(fastpath.FastPathUnavailable, match="no libmujoco"):
+        Plant(dataclasses.replace(cfg, callback="compiled"))
+    monkeypatch.undo()
+    with Plant(dataclasses.replace(cfg, callback="compiled")) as p:   # and it builds once it can
+        assert p._hydro.compiled_active
+        p.step(0.2, 300)
+        assert p.measurement().r == got.r and p.measurement().wave_d == got.wave_d
 
 
 CASES = [(name, kind) for name in MODELS for kind in ("rudder_step", "zigzag", "waves_follow_current")
@@ -124,7 +152,7 @@ CASES = [(name, kind) for name in MODELS for kind in ("rudder_step", "zigzag", "
 @pytest.mark.parametrize("name, kind", CASES, ids=[f"{n}-{k}" for n, k in CASES])
 def test_compiled_equals_python_100s(name, kind):
     cfg, _ = scenario(name, kind)
-    ref, _ = compare(cfg, lambda: scenario(name, kind)[1], 100.0)
+    ref = compare(cfg, lambda: scenario(name, kind)[1], 100.0)
     r = np.array([row[8 + 5] for row in ref[:-1]])  # yaw rate qvel[5]: something happened
     assert np.max(np.abs(r)) > 1e-3
 
@@ -143,7 +171,8 @@ def test_compiled_equals_python_on_the_seabed():
 
 
 def test_one_evaluation_equals_python_at_random_states():
-    """Both callbacks on the same data and state, stage by stage: qfrc_applied, qacc_des, d, proj."""
+    """Both callbacks on the same data and the same random state, stage by stage:
+    qfrc_applied, qacc_des, the servo's ctrl and every state entry."""
     rng = np.random.default_rng(1)
     name = "coef-signed"
     cfg, _ = scenario(name, "waves_follow_current")
@@ -153,20 +182,67 @@ def test_one_evaluation_equals_python_at_random_states():
         for _ in range(30):
             plant.step(rng.uniform(-0.3, 0.3), int(rng.integers(1, 40)))
             d.qvel[:6] += rng.normal(0.0, [0.3, 0.3, 0.05, 0.02, 0.02, 0.1])
-            hy.S, hy.sn, hy.se = rng.normal(0.0, 10.0), rng.normal(), rng.normal()
-            for stage in (None, 0, 1, 2):
+            saved = hy._buf.copy()
+            hy.set_currents(rng.normal(0.0, 0.5, 6).tolist())
+            for stage in (None, 0, 1, 2, 3):
+                st = hy.state
+                st[kernel.S], st[kernel.SN], st[kernel.SE] = rng.normal(0.0, 10.0), rng.normal(), rng.normal()
+                st[kernel.T_K] = d.time + rng.uniform(-1.0, 1.0)
+                st[kernel.CMD], st[kernel.PENDING] = rng.uniform(-0.5, 0.5), float(rng.integers(0, 2))
+                st[kernel.K], st[kernel.NCUR] = float(rng.integers(0, 3)), 3.0
+                st[kernel.STAGE] = -1.0 if stage is None else stage
+                hy._buf[kernel.PROJ:kernel.PROJ + 4] = [0.1, -0.2, 0.3, 0.0]
+                before = hy._buf.copy()
                 out = []
                 for cb in (hy.python_callback, hy._cfunc.ctypes):
-                    hy.stage, hy.proj = stage, [0.1, -0.2, 0.3, 0.0]
-                    hy.t_k = d.time if stage == 0 else d.time - 0.001   # the loop sets t_k at stage 0
+                    hy._buf[:] = before
                     mujoco.set_mjcb_control(cb)
                     mujoco.mj_forward(m, d)
-                    out.append(np.concatenate([d.qfrc_applied, hy.qacc_des, [hy.d, hy.S], hy.proj,
-                                               [-1 if hy.stage is None else hy.stage]]))
+                    out.append(np.concatenate([d.qfrc_applied, d.ctrl, hy._buf[:kernel.NSTATE + 7]]))
                 a, b = out
-                assert np.max(np.abs(a - b) / np.maximum(1.0, np.abs(a))) <= 1e-12, (stage, a - b)
+                assert np.array_equal(a, b), (stage, a - b)
+                assert a[8 + kernel.STAGE] == (-1 if stage is None else (stage + 1) % 4)
             mujoco.set_mjcb_control(hy._cfunc.ctypes)
-            hy.stage, hy.sn, hy.se = None, 0.0, 0.0
+            hy._buf[:] = saved
+
+
+@pytest.mark.parametrize("integrator, dt, t0", [("rk4", 0.004, 0.0), ("rk4", 0.0037, 12345.678901),
+                                                ("euler", 0.0037, 987.654321), ("rk4", 0.01, 3.0e6 + 1 / 3)])
+def test_kernel_stage_time_is_mujocos_bit_for_bit(integrator, dt, t0):
+    """kernel.stage_time (t_k + c_i h) against the d.time MuJoCo sets at every evaluation of
+    every stage, from start times whose sums round: the compiled callback never reads mjData.time."""
+    cfg = PlantConfig(printed_model(), integrator=integrator, physics_dt_s=dt,
+                      wave=WaveConfig((0.6,), (5.0,), encounter="follow"), callback="python")
+    seen = []
+    with Plant(cfg) as plant:
+        hy, d = plant._hydro, plant.data
+        d.time = hy.t_k = t0
+        pa = hy.params.tolist()
+        inner = hy.callback
+
+        def spy(m, dd):
+            stage = int(hy.state[kernel.STAGE])
+            seen.append((stage, dd.time, kernel.stage_time(pa, hy.state, stage)))
+            inner(m, dd)
+
+        mujoco.set_mjcb_control(spy)
+        for k in range(200):
+            plant.step(0.1, 1 + k % 7)
+            plant.measurement()
+        assert hy.t_k == d.time
+    stages = {s for s, _, _ in seen}
+    assert stages == ({-1, 0, 1, 2, 3} if integrator == "rk4" else {-1, 0})
+    mujoco_t, kernel_t = np.array([t for _, t, _ in seen]), np.array([t for _, _, t in seen])
+    assert np.array_equal(mujoco_t, kernel_t), np.flatnonzero(mujoco_t != kernel_t)[:5]
+
+
+def test_a_kernel_clock_apart_from_mujocos_fails_loudly():
+    """The plant checks the kernel's clock against mjData.time after every step call."""
+    with Plant(PlantConfig(printed_model(), callback="compiled")) as plant:
+        plant.step(0.1, 10)
+        plant._hydro.t_k = plant.time + 1e-9
+        with pytest.raises(SimulationError, match="kernel's time .* differs from mjData.time"):
+            plant.step(0.1, 10)
 
 
 def test_installed_restored_and_busy_semantics():

@@ -9,28 +9,33 @@ from pathlib import Path
 
 import pytest
 
-from odrc import regress
 from odrc.cli import main
 from odrc.errors import ConfigError
-from odrc.regress import Case, Rule, judge
+from odrc.regress.baselines import BaselineError, baseline_path, load_baseline, parse_baseline
+from odrc.regress.cases import select_cases
+from odrc.regress.judge import DEFAULT_RULES, UNKNOWN_NUMERIC_RULE, Rule, compare, judge, rule_for
+from odrc.regress.report import format_report, summary
+from odrc.regress.roundoff import roundoff_sensitivity
+from odrc.regress.runs import Case, run_case, run_cases
+from odrc.regress.suite import run_regression
 from odrc.scenario import load_scenario
 
 BASELINES = Path(__file__).parent / "baselines"
 
 
 def _failures_text(outcome) -> str:
-    return "\n\n".join(regress.format_report(r, only_changes=True) for r in outcome.reports if r.failed)
+    return "\n\n".join(format_report(r, only_changes=True) for r in outcome.reports if r.failed)
 
 
 # --- the suite on main ----------------------------------------------------------------------
 
 def test_suite_passes_on_main():
-    cases = regress.select_cases(BASELINES)
+    cases = select_cases(BASELINES)
     # Every shipped scenario is in the suite, the closed-loop ones with all three controllers.
     keys = {c.key for c in cases}
     assert {"moderate__odrc", "moderate__lqr", "moderate__pid", "zigzag10__zigzag10"} <= keys
     assert len(cases) == len(list(BASELINES.glob("*__*.json")))
-    outcome = regress.run_regression(cases, BASELINES, workers=2)
+    outcome = run_regression(cases, BASELINES, workers=2)
     assert outcome.exit_code == 0, _failures_text(outcome)
     # On the machine that wrote the baselines every judged value comes back identical.
     for rep in outcome.reports:
@@ -46,11 +51,11 @@ def test_worsened_controller_fails_naming_the_metrics():
     """
     cases = []
     for name, ctrl in (("moderate", "odrc"), ("heading-steps", "odrc")):
-        b = regress.load_baseline(regress.baseline_path(BASELINES, name, ctrl))
+        b = load_baseline(baseline_path(BASELINES, name, ctrl))
         sc = load_scenario(name)
-        lazy = regress.with_overrides(sc, {"weights": {"R": 100 * sc.R}})
+        lazy = sc.with_overrides({"weights": {"R": 100 * sc.R}})
         cases.append(Case(lazy, ctrl, b["seed"], b["duration_s"]))
-    outcome = regress.run_regression(cases, BASELINES, workers=2)
+    outcome = run_regression(cases, BASELINES, workers=2)
     assert outcome.exit_code == 1
     for rep in outcome.reports:
         assert rep.outcome == "FAIL", rep
@@ -59,9 +64,9 @@ def test_worsened_controller_fails_naming_the_metrics():
         # Less rudder is "better" on the rudder metrics: judged one-sided, not a failure.
         rudder = next(r for r in rep.rows if r.metric == "rms_rudder")
         assert rudder.verdict == "better"
-        table = regress.format_report(rep)
+        table = format_report(rep)
         assert "WORSE" in table and "rms_psi_e" in table
-    assert "rms_psi_e" in regress.summary(outcome.reports, outcome.wall_s)
+    assert "rms_psi_e" in summary(outcome.reports, outcome.wall_s)
 
 
 def test_cli_exit_1_names_the_worse_metric(tmp_path, capsys):
@@ -87,9 +92,9 @@ def test_runs_are_bit_for_bit_repeatable(tmp_path):
     """Same seed, same machine: identical log.csv, in this process and in a worker process."""
     sc = load_scenario("moderate")
     case = Case(sc, "odrc", seed=5, duration_s=20.0)
-    a = regress.run_case(case, tmp_path / "a")
-    b = regress.run_case(case, tmp_path / "b")
-    regress.run_cases([case, Case(sc, "lqr", 5, 5.0)], workers=2, keep_dir=tmp_path / "pool")
+    a = run_case(case, tmp_path / "a")
+    b = run_case(case, tmp_path / "b")
+    run_cases([case, Case(sc, "lqr", 5, 5.0)], workers=2, keep_dir=tmp_path / "pool")
     log_a = (tmp_path / "a" / "log.csv").read_bytes()
     assert len(log_a.splitlines()) == 502
     assert log_a == (tmp_path / "b" / "log.csv").read_bytes()
@@ -97,7 +102,7 @@ def test_runs_are_bit_for_bit_repeatable(tmp_path):
     assert {k: v for k, v in a.metrics.items() if k not in ("wall_s", "rtf")} == \
         {k: v for k, v in b.metrics.items() if k not in ("wall_s", "rtf")}
     # A different seed is a different sea.
-    c = regress.run_case(Case(sc, "odrc", seed=6, duration_s=20.0), tmp_path / "c")
+    c = run_case(Case(sc, "odrc", seed=6, duration_s=20.0), tmp_path / "c")
     assert c.metrics["rms_psi_e"] != a.metrics["rms_psi_e"]
 
 
@@ -105,10 +110,10 @@ def test_tolerances_are_far_above_roundoff_sensitivity():
     """A 1e-9 m/s perturbation of the initial state (millions of times a last-bit difference)
     moves every judged metric by less than a thousandth of its tolerance."""
     case = Case(load_scenario("moderate"), "lqr", seed=3, duration_s=20.0)
-    sens = regress.roundoff_sensitivity(case, 1e-9)
+    sens = roundoff_sensitivity(case, 1e-9)
     assert {"rms_psi_e", "J", "rms_rudder"} <= set(sens)
     for k, (value, change) in sens.items():
-        rule = regress.DEFAULT_RULES.get(k, regress.UNKNOWN_NUMERIC_RULE)
+        rule = DEFAULT_RULES.get(k, UNKNOWN_NUMERIC_RULE)
         assert change <= 1e-3 * rule.tolerance(value), (k, value, change, rule)
     assert sens["rms_psi_e"][1] > 0  # the perturbation did reach the metrics
 
@@ -143,7 +148,7 @@ def test_compare_reports_new_and_missing_metrics():
     base = {"metrics": {"a": {"value": 1.0, "direction": "lower", "rel_tol": 0.0, "abs_tol": 0.0},
                         "gone": {"value": 1.0, "direction": "equal"},
                         "wall_s": {"value": 1.0, "direction": "record"}}}
-    rows = {r.metric: r for r in regress.compare(base, {"a": 1.0, "b": 3.0})}
+    rows = {r.metric: r for r in compare(base, {"a": 1.0, "b": 3.0})}
     assert rows["a"].verdict == "ok"
     assert rows["b"].verdict == "new" and not rows["b"].failed
     assert rows["gone"].verdict == "MISSING" and rows["gone"].failed
@@ -152,15 +157,15 @@ def test_compare_reports_new_and_missing_metrics():
 
 def test_manoeuvre_metrics_are_two_sided():
     """A zig-zag characterises the hull: a smaller overshoot is a change, not an improvement."""
-    b = regress.load_baseline(BASELINES / "zigzag10__zigzag10.json")
+    b = load_baseline(BASELINES / "zigzag10__zigzag10.json")
     assert b["metrics"]["max_abs_psi_e"]["direction"] == "equal"
-    assert regress.rule_for("rms_psi_e", 1.0, "lqr").direction == "lower"
-    assert regress.rule_for("wall_s", 1.0, "zigzag10").direction == "record"
+    assert rule_for("rms_psi_e", 1.0, "lqr").direction == "lower"
+    assert rule_for("wall_s", 1.0, "zigzag10").direction == "record"
 
 
 def test_machine_dependent_metrics_are_recorded_not_judged():
     for path in BASELINES.glob("*.json"):
-        m = regress.load_baseline(path)["metrics"]
+        m = load_baseline(path)["metrics"]
         for key in ("wall_s", "rtf"):
             assert m[key]["direction"] == "record", (path.name, key)
         assert m["rms_psi_e"]["direction"] in ("lower", "equal")
@@ -180,18 +185,18 @@ def _doc(**metric):
     ({"tolerance": 1}, "metrics.rms_psi_e.tolerance"),
 ])
 def test_bad_baseline_names_the_field(change, field):
-    with pytest.raises(regress.BaselineError, match=field.replace(".", r"\.")):
-        regress.parse_baseline(_doc(**change), "f.json")
+    with pytest.raises(BaselineError, match=field.replace(".", r"\.")):
+        parse_baseline(_doc(**change), "f.json")
 
 
 def test_bad_baseline_top_level_fields():
     doc = _doc()
     del doc["seed"]
-    with pytest.raises(regress.BaselineError, match="f.json: seed: missing"):
-        regress.parse_baseline(doc, "f.json")
-    with pytest.raises(regress.BaselineError, match="duration_s"):
-        regress.parse_baseline({**_doc(), "duration_s": -1}, "f.json")
-    assert isinstance(regress.BaselineError("x"), ConfigError)
+    with pytest.raises(BaselineError, match="f.json: seed: missing"):
+        parse_baseline(doc, "f.json")
+    with pytest.raises(BaselineError, match="duration_s"):
+        parse_baseline({**_doc(), "duration_s": -1}, "f.json")
+    assert isinstance(BaselineError("x"), ConfigError)
 
 
 @pytest.mark.parametrize("argv, field", [
@@ -221,7 +226,7 @@ def test_update_writes_keeps_rules_and_shows_the_diff(tmp_path, capsys):
     path = tmp_path / "zigzag20__zigzag20.json"
     assert "written" in capsys.readouterr().out
     fresh = path.read_text()
-    assert regress.load_baseline(path)["duration_s"] == 60.0
+    assert load_baseline(path)["duration_s"] == 60.0
     # A hand-set tolerance survives an update; a stale value is rewritten and shown as a diff.
     doc = json.loads(fresh)
     doc["metrics"]["rms_psi_e"]["rel_tol"] = 0.05
@@ -231,7 +236,7 @@ def test_update_writes_keeps_rules_and_shows_the_diff(tmp_path, capsys):
     assert main(argv) == 0
     out = capsys.readouterr().out
     assert "rewritten" in out and '-      "value": 123.0' in out and f'+      "value": {stale!r}' in out
-    new = regress.load_baseline(path)
+    new = load_baseline(path)
     assert new["metrics"]["rms_psi_e"]["rel_tol"] == 0.05 and new["metrics"]["J"]["value"] == stale
     # Nothing judged changed: the file is left alone (no churn from wall-clock values).
     before = path.read_text()

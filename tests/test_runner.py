@@ -163,7 +163,7 @@ def test_compare_runs_every_pair_on_the_same_sea(tmp_path):
 
 
 def test_error_integral_is_continuous_across_pi():
-    from odrc.runner import ErrorIntegral
+    from odrc.run_loop import ErrorIntegral
 
     integ = ErrorIntegral()
     # psi_e passes from +179 deg to -179 deg: continuously it is +179 -> +181 deg
@@ -180,25 +180,122 @@ def test_unwritable_out_dir_is_one_line_exit_2(tmp_path):
     assert "cannot write the run's files there" in res.stderr and res.stderr.strip().count("\n") == 0
 
 
-def test_a_failing_step_is_recorded_as_error(tmp_path, monkeypatch):
-    from odrc import runner as runner_mod
+class _Source:
+    """A rudder source of its own for the loop: a fixed rudder, a chosen cadence, maybe a failure."""
 
-    class Boom(Exception):
-        pass
+    extra_columns = ("k",)
+    swallowed = ()
 
-    calls = {"n": 0}
-    original = runner_mod.check_state
+    def __init__(self, steps=1, log_every=1, fail_at=None):
+        self.steps, self.log_every, self.fail_at = steps, log_every, fail_at
+        self.calls, self.finished = [], None
 
-    def exploding_check(meas):
-        calls["n"] += 1
-        if calls["n"] == 6:
-            raise Boom("step failed")
-        return original(meas)
+    def prepare(self, plant, setup):
+        from odrc.run_loop import Cadence
 
-    monkeypatch.setattr(runner_mod, "check_state", exploding_check)
-    with pytest.raises(Boom):
-        run_scenario(load_scenario("calm"), controller="lqr", duration_s=5, out_dir=tmp_path / "boom",
-                     plots=False, progress=False)
-    metrics = json.loads((tmp_path / "boom" / "metrics.json").read_text())
+        self.dt = plant.dt
+        return Cadence(plant.dt, 1)
+
+    def start(self, out_dir, stop):          # like a peer that tells its rate once connected
+        from odrc.run_loop import Cadence
+
+        return Cadence(self.steps * self.dt, self.steps, self.log_every)
+
+    def exchange(self, meas, k, last):
+        if k == self.fail_at:
+            raise RuntimeError("step failed")
+        self.calls.append((k, last))
+        return 0.1
+
+    def row(self, meas):
+        return 0.0, {"k": float(len(self.calls) - 1)}
+
+    def metrics(self, wall_s):
+        return {"exchanges": len(self.calls)}
+
+    def finish(self, status, message):
+        self.finished = (status, message)
+
+
+def _loop(tmp_path, source, duration_s=1.0):
+    from odrc.run_loop import run_loop
+    from odrc.runner import prepare_run
+
+    setup = prepare_run(load_scenario("calm"), duration_s=duration_s)
+    return run_loop(setup, source, out_dir=tmp_path, title="t", labels={"scenario": "calm"}, plots=False,
+                    progress=False)
+
+
+def test_the_loop_follows_the_sources_cadence(tmp_path):
+    # 1 s of 4 ms physics steps, 5 steps per exchange (as start() says), a row every 3 exchanges and the last
+    src = _Source(steps=5, log_every=3)
+    res = _loop(tmp_path, src)
+    assert res.status == "completed" and src.finished == ("completed", "")
+    assert src.calls[-1] == (50, True) and len(src.calls) == 51 and not any(last for _, last in src.calls[:-1])
+    log = read_log(res.log_path)
+    np.testing.assert_array_equal(log["k"], [*range(0, 50, 3), 50])
+    np.testing.assert_allclose(log["t"], log["k"] * 0.02, atol=1e-9)
+    assert res.metrics["exchanges"] == 51 and res.metrics["rows"] == 18 and res.metrics["steps"] == 250
+    assert res.metrics["scenario"] == "calm" and np.all(log["rudder_cmd"] == 0.1)
+
+
+def test_a_failing_step_is_recorded_as_error(tmp_path):
+    src = _Source(fail_at=5)
+    with pytest.raises(RuntimeError, match="step failed"):
+        _loop(tmp_path, src, duration_s=5)
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
     assert metrics["status"] == "error" and "step failed" in metrics["message"]
-    assert metrics["rows"] == 5 == len(read_log(tmp_path / "boom" / "log.csv")["t"])
+    assert src.finished[0] == "error"
+    assert metrics["rows"] == 5 == len(read_log(tmp_path / "log.csv")["t"])
+
+
+def test_metrics_read_back_from_the_log_are_those_of_the_values_logged(tmp_path):
+    """The recorder keeps no rows: metrics come from log.csv, bit for bit those of the values."""
+    from types import SimpleNamespace
+
+    from odrc.recorder import RunRecorder
+
+    rng = np.random.default_rng(4)
+    n = 3001
+    t = np.arange(n) * 0.04
+    cols = {k: rng.standard_normal(n) * 10.0 ** rng.integers(-12, 3, n) for k in
+            ("x", "y", "z", "roll", "pitch", "psi", "u", "v", "r", "rudder", "wave_d", "current_n", "current_e")}
+    psi_ref = np.where(t > 50, 0.5, 0.0)
+    psi_i = np.cumsum(rng.standard_normal(n)) * 1e-3
+    rudder_cmd = np.clip(rng.standard_normal(n), -0.6, 0.6)
+    Q, R = np.diag([1.0, 2.0, 3.0, 0.5]), 7.0
+    rec = RunRecorder(tmp_path, Q=Q, R=R, rudder_limit_rad=0.6, physics_dt_s=0.004)
+    for i in range(n):
+        meas = SimpleNamespace(t=float(t[i]), **{k: float(v[i]) for k, v in cols.items()})
+        rec.record(meas, psi_ref=float(psi_ref[i]), psi_i=float(psi_i[i]), rudder_cmd=float(rudder_cmd[i]))
+    metrics = rec.close(plots=True)
+    psi_e = np.array([(p - q + math.pi) % (2 * math.pi) - math.pi for p, q in zip(psi_ref.tolist(),
+                                                                             cols["psi"].tolist())])
+    direct = tracking_metrics({"t": t, "v": cols["v"], "r": cols["r"], "psi_e": psi_e, "psi_i": psi_i,
+                               "psi_ref": psi_ref, "rudder": cols["rudder"], "rudder_cmd": rudder_cmd}, Q, R, 0.6)
+    assert metrics["rows"] == n
+    for k, v in direct.items():
+        assert (math.isnan(v) and metrics[k] is None) or metrics[k] == v, k       # ==, not approx
+    assert (tmp_path / "track.png").stat().st_size > 10_000
+
+
+def test_long_logs_are_drawn_from_their_envelope():
+    from odrc.plots import ENVELOPE_BINS, FULL_DETAIL_ROWS, envelope
+
+    rng = np.random.default_rng(1)
+    n = 123_457
+    log = {"t": np.arange(n) * 0.04, "a": rng.standard_normal(n), "b": np.cumsum(rng.standard_normal(n))}
+    chunks = ({k: v[i:i + 5000] for k, v in log.items()} for i in range(0, n, 5000))
+    env = envelope(chunks, n)
+    assert env["t"].size <= 2 * 2 * 3 * ENVELOPE_BINS + 2 < n              # bounded: per bin, 2 per column
+    assert np.all(np.diff(env["t"]) > 0)                                    # in time order, no repeats
+    for k in ("t", "a", "b"):
+        assert env[k][0] == log[k][0] and env[k][-1] == log[k][-1]
+        assert env[k].max() == log[k].max() and env[k].min() == log[k].min()
+    size = -(-n // ENVELOPE_BINS)                                           # every bin's peaks are drawn
+    for i in (0, 7, (n - 1) // size):
+        assert log["a"][i * size:(i + 1) * size].max() in env["a"]
+        assert log["b"][i * size:(i + 1) * size].min() in env["b"]
+    short = {k: v[:FULL_DETAIL_ROWS] for k, v in log.items()}
+    kept = envelope(iter([short]), FULL_DETAIL_ROWS)
+    assert all(np.array_equal(kept[k], short[k]) for k in short)           # short logs: every row

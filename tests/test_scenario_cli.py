@@ -35,6 +35,9 @@ def test_paper_scenario_is_shipped_and_states_its_reading():
     ({"sea": {}}, r"\[sea\]: unknown section"),
     ({"wave": {"frequencies_rad_s": [0.5, 0.5]}}, "expected distinct frequencies"),
     ({"reference": {"steps": [[10, 0], [5, 30]]}}, "expected times in increasing order"),
+    ({"weights": {"R": "5"}}, r"weights.R = '5': expected a number in \(0, 1e\+06\]"),
+    ({"wave": {"seed": True}}, r"wave.seed = True: expected an integer in \[0, 2.14748e\+09\]"),
+    ({"reference": {"steps": [[0, "north"]]}}, r"reference.steps\[0\]\[1\] = 'north': expected a number in \[-360, 360\]"),
 ])
 def test_bad_scenarios_are_refused_with_one_line(raw, message):
     with pytest.raises(ConfigError, match=message) as info:
@@ -101,3 +104,45 @@ def test_overrides_keep_a_heading_schedule():
     assert len(steps) >= 3
     again = sc.with_overrides({"weights": {"R": 50.0}})
     assert again.get("reference", "steps") == steps and again.R == 50.0
+
+
+def test_a_misspelt_controller_is_refused_at_load_time_with_the_accepted_names(tmp_path):
+    from odrc.controllers.registry import CONTROLLER_NAMES
+
+    bad = tmp_path / "typo.toml"
+    bad.write_text('[run]\ncontroller = "lqrr"\n')
+    expected = f"run.controller = 'lqrr': expected one of {', '.join(CONTROLLER_NAMES)}"
+    with pytest.raises(ConfigError) as info:
+        load_scenario(bad)
+    assert str(info.value) == expected
+    assert {"odrc", "lqr", "pid", "zigzag10", "mavlink"} <= set(CONTROLLER_NAMES)
+    for argv in (["design"], ["run", "--quiet"]):
+        out = run_cli(*argv, "--scenario", str(bad))
+        assert out.returncode == 2, out.stderr
+        assert out.stderr.strip() == f"odrc: error: {expected}"
+
+
+def test_loading_a_scenario_loads_no_controller_or_scipy():
+    """The schema checks run.controller against the registry without importing the controllers."""
+    probe = ("import sys, odrc.scenario as s; s.load_scenario('moderate'); "
+             "print(sorted(m for m in sys.modules if m.startswith(('scipy', 'odrc.controllers'))))")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "['odrc.controllers', 'odrc.controllers.registry']"
+
+
+def test_run_offers_every_in_process_controller_and_the_mavlink_peer(capsys):
+    from hil.autopilot import STATES
+    from hil.cli import STATE_CHOICES
+    from odrc.cli import build_parser
+    from odrc.controllers.registry import IN_PROCESS_NAMES
+
+    parser = build_parser()
+    for name in IN_PROCESS_NAMES:
+        assert parser.parse_args(["run", "--controller", name]).controller == name
+    args = parser.parse_args(["run", "--controller", "mavlink", "--state", "estimated"])
+    assert args.peers["mavlink"].name == "mavlink" and args.state == "estimated"
+    assert STATE_CHOICES == STATES  # written out in hil.cli so that the parser does not load pymavlink
+    with pytest.raises(SystemExit):  # the viewer runs in-process controllers only
+        parser.parse_args(["view", "--controller", "mavlink"])
+    assert "invalid choice: 'mavlink'" in capsys.readouterr().err

@@ -8,21 +8,42 @@ mujoco or :mod:`odrc.plant`; the measurement is duck-typed.
 * :class:`LqrController` -- its feedback part u = -K x (with or without the integral state).
 * :class:`PidController` -- PID autopilot with gains placed on the model.
 * :class:`RudderStep`, :class:`ZigZag` -- open-loop manoeuvres.
-* :func:`make_controller` -- build any of them by name.
+* :mod:`.registry` -- every controller name and what it is; :func:`make_controller` builds
+  any in-process one by name.
+
+The names below load on first use (PEP 562), so that importing :mod:`.registry` alone (the
+scenario schema does) does not load SciPy and every controller.
 """
 
-from .base import DEFAULT_RUDDER_LIMIT_RAD, Controller, HeadingIntegrator, Measurement
-from .factory import CONTROLLER_NAMES, OPTIONS, make_controller
-from .lqr import LqrController, reduced_gain
-from .observer import ResidualDisturbance, WaveObserver
-from .odrc_controller import DEFAULT_COMPENSATION, OdrcController, ReplanStats, select_order
-from .openloop import RudderStep, ZigZag, ZigZagSwitch
-from .pid import PidController, PidGains, nomoto_first_order, pid_gains
-from .heading_reference import HeadingReference, as_reference, ssa
+from __future__ import annotations
 
-__all__ = [
-    "CONTROLLER_NAMES", "DEFAULT_COMPENSATION", "DEFAULT_RUDDER_LIMIT_RAD", "OPTIONS", "Controller",
-    "HeadingIntegrator", "HeadingReference", "LqrController", "Measurement", "OdrcController", "PidController",
-    "PidGains", "ReplanStats", "ResidualDisturbance", "RudderStep", "WaveObserver", "ZigZag", "ZigZagSwitch",
-    "as_reference", "make_controller", "nomoto_first_order", "pid_gains", "reduced_gain", "select_order", "ssa",
-]
+from importlib import import_module
+from typing import Any
+
+#: Public name -> the submodule that defines it.
+_SOURCES: dict[str, str] = {
+    "Controller": "base", "DEFAULT_RUDDER_LIMIT_RAD": "base", "HeadingIntegrator": "base", "Measurement": "base",
+    "CONTROLLER_NAMES": "registry", "REGISTRY": "registry", "ControllerSpec": "registry",
+    "make_controller": "factory",
+    "LqrController": "lqr", "reduced_gain": "lqr",
+    "ResidualDisturbance": "observer", "WaveObserver": "observer",
+    "DEFAULT_COMPENSATION": "odrc_controller", "OdrcController": "odrc_controller", "ReplanStats": "odrc_controller",
+    "select_order": "odrc_controller",
+    "RudderStep": "openloop", "ZigZag": "openloop", "ZigZagSwitch": "openloop",
+    "PidController": "pid", "PidGains": "pid", "nomoto_first_order": "pid", "pid_gains": "pid",
+    "HeadingReference": "heading_reference", "as_reference": "heading_reference", "ssa": "heading_reference",
+}
+
+__all__ = sorted(_SOURCES)
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _SOURCES:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(import_module(f"{__name__}.{_SOURCES[name]}"), name)
+    globals()[name] = value  # later look-ups skip this function
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_SOURCES))

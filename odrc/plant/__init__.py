@@ -11,6 +11,8 @@ Public API
 ``reference_trajectory(config, t_grid, rudder_of_t)``  pure solve_ivp reference (no MuJoCo)
 ``mjcf_path()``, ``load_model(config)``     the MJCF and the configured MjModel
 ``PlantBusyError``                          a second plant while one holds the global callback
+``odrc.plant.kernel``                       the physics and the per-step work, written once for
+                                            the Python and the compiled (numba) callback
 
 Frames: MuJoCo world NWU (x north, y west, z up), body FLU; NED heading psi = -MuJoCo yaw,
 positive to starboard.  See ``mjcf/auv.xml`` and :mod:`odrc.plant.hydro`.

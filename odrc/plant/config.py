@@ -139,10 +139,11 @@ class PlantConfig:
     net_buoyancy_n : float
         Buoyancy minus weight (N); 0 = neutrally buoyant, < 0 sinks.
     callback : {"auto", "python", "compiled"}
-        Implementation of the hydrodynamics callback, same physics: "python" = the reference
-        closure of odrc.plant.hydro; "compiled" = odrc.plant.fastpath (numba, several times
+        Implementation of the hydrodynamics callback, one kernel (odrc.plant.kernel): "python"
+        = run as Python (odrc.plant.hydro); "compiled" = odrc.plant.fastpath (numba, several times
         faster; the plant raises if numba is missing); "auto" = compiled when numba is
-        importable, else python.
+        importable, else python (with a one-line warning when numba is there but the compiled
+        callback cannot be set up).
     """
 
     model: SwayYawModel

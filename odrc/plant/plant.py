@@ -8,6 +8,7 @@ z down (depth, positive below the surface), psi from north positive to starboard
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -19,9 +20,10 @@ from ..current import Current
 from ..errors import SimulationError
 from .config import PlantConfig
 from .hydro import Hydrodynamics, PlantBusyError, compile_model, installed
+from . import kernel
+from .kernel import CMD, K, NCUR, PENDING, PSI_U, STAGE, T_K, unwrap_heading, wrap_angle
 
 _INTEGRATORS = {"rk4": mujoco.mjtIntegrator.mjINT_RK4, "euler": mujoco.mjtIntegrator.mjINT_EULER}
-_TWO_PI = 2.0 * math.pi
 
 
 def mjcf_path(name: str = "auv.xml") -> Path:
@@ -36,11 +38,6 @@ def mjcf_path(name: str = "auv.xml") -> Path:
     if not path.is_file():
         raise FileNotFoundError(f"MJCF file {name!r} found neither in package odrc.mjcf nor at {path}")
     return path
-
-
-def wrap_angle(a: float) -> float:
-    """a wrapped to [-pi, pi)."""
-    return (a + math.pi) % _TWO_PI - math.pi
 
 
 def load_model(config: PlantConfig) -> mujoco.MjModel:
@@ -163,20 +160,13 @@ class Plant:
         self.dt = float(m.opt.timestep)
         self._hull = m.body("hull").id
         self._rudder_qpos = int(m.jnt_qposadr[m.joint("rudder").id])
-        self._rudder_dof = int(m.jnt_dofadr[m.joint("rudder").id])
         self._act = m.actuator("rudder_servo").id
         self._sensor = {m.sensor(i).name: slice(int(m.sensor_adr[i]), int(m.sensor_adr[i] + m.sensor_dim[i]))
                         for i in range(m.nsensor)}
         self._current = Current(config.current)
         self._current_varies = config.current.varying
-        hydro_cls = Hydrodynamics
-        if config.callback != "python":
-            from . import fastpath
-            if config.callback == "compiled" or fastpath.available():
-                hydro_cls = fastpath.CompiledHydrodynamics
-        self._hydro = hydro_cls(config, m, d, self._hull, self._rudder_qpos)
+        self._hydro = self._make_hydro(config.callback)
         self._hydro.cn, self._hydro.ce = self._current.velocity()
-        self._rate = config.rudder_rate_rad_s
         self._limit = config.rudder_limit_rad
         self._cmd = 0.0
         self._cm = None
@@ -184,6 +174,21 @@ class Plant:
         self._reset_state()
 
     # -- set-up ---------------------------------------------------------------------------
+    def _make_hydro(self, callback: str) -> Hydrodynamics:
+        """The hydrodynamics with the configured callback; "auto" takes the Python one without
+        numba (an optional extra), or with one warning line if the compiled one fails to set up."""
+        m, d = self._model, self._data
+        from . import fastpath
+        if callback == "compiled" or (callback == "auto" and fastpath.numba_installed()):
+            try:
+                return fastpath.CompiledHydrodynamics(self.config, m, d, self._hull)
+            except fastpath.FastPathUnavailable as exc:
+                if callback == "compiled":
+                    raise
+                warnings.warn(f"odrc.plant: compiled hydrodynamics callback unavailable, using the Python "
+                              f"one (same physics, slower): {exc}", RuntimeWarning, stacklevel=3)
+        return Hydrodynamics(self.config, m, d, self._hull)
+
     def _reset_state(self) -> None:
         c, m, d = self.config, self._model, self._data
         mujoco.mj_resetData(m, d)
@@ -194,8 +199,6 @@ class Plant:
         cy, sy = math.cos(yaw), math.sin(yaw)
         bx, by = c.speed_m_s, -c.v0_m_s  # body FLU, relative to the water
         d.qvel[0:6] = (cy * bx - sy * by + cn, sy * bx + cy * by - ce, 0.0, 0.0, 0.0, -c.r0_rad_s)
-        self._psi_last = wrap_angle(c.psi0_rad)
-        self._psi_unwrapped = float(c.psi0_rad)
 
     def __enter__(self) -> "Plant":
         hy = self._hydro
@@ -257,45 +260,31 @@ class Plant:
         lim = self._limit
         cmd = lim if cmd > lim else (-lim if cmd < -lim else cmd)
         self._cmd = cmd
-        m, d, hy, cur = self._model, self._data, self._hydro, self._current
-        h, rate = self.dt, self._rate
-        ctrl, act, qpos = d.ctrl, d.act, d.qpos
-        ia = self._act
-        varies = self._current_varies
-        follow, stage_b, proj, mj_step = hy.follow, hy.stage_b, hy.proj, mujoco.mj_step
-        t_end = d.time + n_steps * h
-        psi_last, psi_u = self._psi_last, self._psi_unwrapped
-        if hy.compiled_active:  # odrc.plant.fastpath: the same loop around the compiled callback
-            psi_last, psi_u = hy.run_steps(m, d, cmd, int(n_steps), cur, varies, ia, rate, psi_last, psi_u)
-        for _ in range(0 if hy.compiled_active else int(n_steps)):
-            u = (cmd - act[ia]) / h
-            ctrl[ia] = rate if u > rate else (-rate if u < -rate else u)
-            if varies:
-                nn, ne = cur.step(h)
-                hy.sn, hy.se = (nn - hy.cn) / h, (ne - hy.ce) / h
-            hy.t_k = d.time
-            hy.stage = 0
-            mj_step(m, d)
-            if follow:
-                hy.S += h * sum(bi * pi for bi, pi in zip(stage_b, proj))
-            hy.stage = None
-            if varies:
-                hy.cn, hy.ce = nn, ne
-                hy.sn = hy.se = 0.0
-            qw, qx, qy, qz = qpos[3:7].tolist()
-            psi = math.atan2(-2.0 * (qx * qy + qw * qz), 1.0 - 2.0 * (qy * qy + qz * qz))
-            dpsi = psi - psi_last
-            if dpsi > math.pi:
-                dpsi -= _TWO_PI
-            elif dpsi < -math.pi:
-                dpsi += _TWO_PI
-            psi_u += dpsi
-            psi_last = psi
-        self._psi_last, self._psi_unwrapped = psi_last, psi_u
+        m, d, hy, st = self._model, self._data, self._hydro, self._hydro.state
+        n, h = int(n_steps), self.dt
+        t_end = d.time + n * h
+        # a run of steps: the kernel does the servo, current, heading and clock at its stages
+        if self._current_varies:
+            step = self._current.step
+            hy.set_currents([c for _ in range(n) for c in step(h)])
+        st[CMD], st[K], st[NCUR] = cmd, 0.0, n if self._current_varies else 0.0
+        st[STAGE] = 0.0
+        try:
+            if n > 0:
+                mujoco.mj_step(m, d, n)
+        finally:
+            if st[PENDING]:   # the last step's heading (the next step's stage 0 reads the others)
+                unwrap_heading(st, d.qpos)
+            st[STAGE] = -1.0
         self._dirty = True
+        psi_u = st[PSI_U]
         if not (abs(d.time - t_end) < 0.5 * h and math.isfinite(psi_u) and np.isfinite(d.qvel).all()):
             raise SimulationError(f"MuJoCo state blew up near t = {t_end:.3f} s (time {d.time:.3f}, "
                                   f"qvel {d.qvel.tolist()}); the run cannot continue")
+        if st[T_K] != d.time:   # the kernel's clock is MuJoCo's to the bit (kernel.stage_time)
+            raise SimulationError(f"the hydrodynamics kernel's time {float(st[T_K])!r} s differs from "
+                                  f"mjData.time {d.time!r} s: MuJoCo no longer advances time as "
+                                  "kernel.stage_time assumes")
 
     def _forward(self) -> None:
         if self._dirty:
@@ -326,7 +315,7 @@ class Plant:
         return Measurement(
             t=float(d.time), x=x, y=-y, z=-zz,
             roll=math.atan2(R21, R22), pitch=math.asin(max(-1.0, min(1.0, R20))),
-            psi=math.atan2(-R10, R00), psi_unwrapped=self._psi_unwrapped,
+            psi=math.atan2(-R10, R00), psi_unwrapped=float(hy.state[PSI_U]),
             u=ur, v=-vr, w=-wr, p=p, q=-q, r=-r, u_abs=ua, v_abs=-va, w_abs=-wa,
             v_dot=-vdot_flu, r_dot=-rdot_flu,
             rudder=float(d.qpos[self._rudder_qpos]), rudder_cmd=self._cmd,
@@ -337,15 +326,16 @@ class Plant:
 
     def encounter_frequencies(self) -> np.ndarray:
         """omega_e,i now (rad/s): constant for encounter "none"/"fixed", from the state for "follow"."""
-        hy = self._hydro
-        w = np.array(hy.omega, dtype=float)
-        if hy.follow:
-            w = w - np.array(hy.kappa) * hy.encounter_projection()
-        return w
+        hy, qv = self._hydro, self._data.qvel
+        _, _, w, k = kernel.wave_rows(hy.params).T
+        if not hy.follow:
+            return w.copy()
+        return w - k * kernel.encounter_projection(hy.params, qv[0] - hy.cn, qv[1] + hy.ce)
 
     def wave_phases(self) -> np.ndarray:
-        """theta_i now (rad)."""
-        return np.array(self._hydro.phases(self._data.time), dtype=float)
+        """theta_i now (rad): eps_i + omega_i t - kappa_i S (see :func:`kernel.parameters`)."""
+        _, e, w, k = kernel.wave_rows(self._hydro.params).T
+        return e + w * self._data.time - k * self._hydro.S
 
     def wave_state(self) -> np.ndarray:
         """True exosystem state w = [cos theta_i, d/dt cos theta_i] (2N,), eqs (13)-(15).

@@ -13,12 +13,11 @@ import math
 from dataclasses import dataclass
 from typing import Sequence
 
+from ..controllers.registry import CLOSED_LOOP_NAMES
 from ..errors import ConfigError
 
 #: Decimals grid values are rounded to, so that 0:1:0.1 gives 0.3 and not 0.30000000000000004.
 _DECIMALS = 9
-#: Closed-loop controllers a sweep can run.
-SWEEP_CONTROLLERS: tuple[str, ...] = ("odrc", "odrc-oracle", "lqr", "pid")
 
 
 def parse_values(option: str, text: str, lo: float | None = None, hi: float | None = None) -> tuple[float, ...]:
@@ -125,9 +124,9 @@ class Grid:
 
     def __post_init__(self) -> None:
         for c in self.controllers:
-            if c not in SWEEP_CONTROLLERS:
+            if c not in CLOSED_LOOP_NAMES:
                 raise ConfigError(f"--controllers: {c!r} is not accepted; expected names from "
-                                  f"{', '.join(SWEEP_CONTROLLERS)}")
+                                  f"{', '.join(CLOSED_LOOP_NAMES)}")
         if not self.controllers:
             raise ConfigError("--controllers: empty; expected at least one controller")
         if not (math.isfinite(self.duration_s) and self.duration_s > 0):

@@ -1,74 +1,18 @@
-"""The default sweep backend: local worker processes (``concurrent.futures.ProcessPoolExecutor``).
+"""The default sweep backend: local worker processes (:func:`odrc.process_pool.process_pool`).
 
-Workers are forked from a fork server that has imported odrc, MuJoCo and the controllers
-once, so a worker starts in milliseconds and nothing of the parent's state (threads, open
-files) leaks into it.  Each worker uses one BLAS thread (as Dask's workers do by default).
-Workers ignore SIGINT: Ctrl-C reaches the whole process group, and
-only the parent decides what to do with it (stop, keep the rows written so far, end the
-workers).
+Ctrl-C or SIGTERM ends the workers at once; only the parent decides what to do with the rows
+written so far.
 """
 
 from __future__ import annotations
 
-import multiprocessing
-import signal
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from contextlib import contextmanager
 from typing import Any, Callable, Iterable, Iterator
 
-#: Modules the fork server imports once, before it forks the workers.
-PRELOAD = ["odrc.runner", "odrc.plant", "odrc.controllers", "odrc.sweep.point", "odrc.regress"]
+from ..process_pool import process_pool
 
-
-def _worker_init() -> None:
-    """Ignore SIGINT (the parent handles it) and use one BLAS thread for the worker's life.
-
-    OpenBLAS threads spin for a while after each call: with the default thread count, the
-    design's Riccati and Sylvester solves leave a worker burning about a quarter of a second
-    core (measured by bench/sweep_speed.py), which costs parallel workers their speed-up.
-    The matrices are tiny, one thread is also the fastest.
-    """
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # pragma: no cover - a dependency of odrc; guard partial installs
-        return
-    threadpool_limits(limits=1)
-
-
-def _context():
-    methods = multiprocessing.get_all_start_methods()
-    if "forkserver" in methods:
-        ctx = multiprocessing.get_context("forkserver")
-        ctx.set_forkserver_preload(PRELOAD)
-        return ctx
-    return multiprocessing.get_context("spawn")  # pragma: no cover - Windows
-
-
-def _kill(pool: ProcessPoolExecutor) -> None:
-    """End the pool's workers now (their runs are abandoned) and release the pool."""
-    procs = list((getattr(pool, "_processes", None) or {}).values())
-    pool.shutdown(wait=False, cancel_futures=True)
-    for p in procs:
-        try:
-            p.kill()
-        except (OSError, ValueError):  # pragma: no cover - already gone
-            pass
-    for p in procs:
-        p.join(timeout=5)
-
-
-@contextmanager
-def process_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
-    """A process pool of ``workers`` that is ended at once if the block raises (Ctrl-C, SIGTERM)."""
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=_context(), initializer=_worker_init)
-    try:
-        yield pool
-    except BaseException:
-        _kill(pool)
-        raise
-    else:
-        pool.shutdown(wait=True)
+#: The per-run module the workers need besides the run loop.
+PRELOAD = ("odrc.sweep.point",)
 
 
 class LocalBackend:
@@ -90,7 +34,7 @@ class LocalBackend:
         self._pool: ProcessPoolExecutor | None = None
 
     def __enter__(self) -> "LocalBackend":
-        self._cm = process_pool(self.workers)
+        self._cm = process_pool(self.workers, PRELOAD)
         self._pool = self._cm.__enter__()
         return self
 

@@ -35,10 +35,9 @@ _SAME_AS_PARAMS = ("scenario", "controller", "seed")
 def scenario_for(spec: RunSpec, base):
     """The base scenario with the point's wave height, directions and current filled in."""
     from ..scenario_objects import nominal_heading_rad
-    from ..regress import with_overrides
 
     heading = math.degrees(nominal_heading_rad(base))
-    return with_overrides(base, {
+    return base.with_overrides({
         "wave": {"significant_height_m": spec.hs_m, "direction_deg": wrap_deg(heading + spec.wave_dir_deg)},
         "current": {"speed_m_s": spec.current_m_s, "direction_deg": wrap_deg(heading + spec.current_dir_deg)},
     })

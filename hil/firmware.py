@@ -1,0 +1,272 @@
+"""Find and start ArduPilot Rover SITL (``ardurover``) as a child process in a run folder.
+
+The binary is found from an explicit path or the environment variable
+``ODRC_ARDUPILOT_ROVER`` (:data:`ENV_VAR`); nothing else is searched.  It runs with:
+
+* ``--model JSON:127.0.0.1`` and ``--sim-port-out PORT``: servo packets go to *our* UDP
+  socket (:class:`hil.ardupilot_json.ArduPilotJson`, bound first on a free port);
+* ``--serial0 tcpclient:127.0.0.1:PORT``: its MAVLink link connects out to *our* TCP
+  listener (:class:`hil.ardupilot_gcs.ArduPilotGcs`), so ArduPilot opens no listening
+  port on 0.0.0.0 (its default ``tcp:5760``) and parallel runs share nothing;
+* ``-I N``: an instance number, held by a lock file for the life of the process, so the
+  remaining per-instance ports (``--sim-port-in`` 9003 + 10 N and the like) of parallel runs
+  differ too;
+* ``--rate`` = the physics rate (one JSON frame = one physics step), ``--speedup`` large
+  (in lockstep the physics sets the pace; a small speedup would make ArduPilot sleep),
+  ``--home LAT,LON,ALT,YAW``, ``-w`` (fresh parameters every run);
+* ``--defaults`` = ArduPilot's SITL rover defaults (``rover.parm``, if found beside the
+  binary or in its ArduPilot checkout) then the project's boat file
+  :data:`BOAT_PARAMS` (later files win);
+* working directory = the run folder (``eeprom.bin``, ``logs/``, ``terrain/`` land there),
+  stdout / stderr to ``ardurover.out`` / ``ardurover.err`` in it.
+
+:meth:`ArduRover.stop` sends SIGTERM to the process group, then SIGKILL after a bound.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import signal
+import subprocess
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+from odrc.errors import ConfigError, check_range
+
+ENV_VAR = "ODRC_ARDUPILOT_ROVER"
+#: The project's own boat parameters (package data).
+BOAT_PARAMS = Path(__file__).resolve().parent / "params" / "ardurover-boat.parm"
+#: Instances tried by :func:`claim_instance` (ports 9003 + 10 N etc. stay below 65535).
+MAX_INSTANCE = 200
+
+
+def find_ardurover(path: str | os.PathLike | None = None) -> Path:
+    """The ``ardurover`` binary: ``path`` if given, else ``$ODRC_ARDUPILOT_ROVER``.
+
+    Raises
+    ------
+    ConfigError
+        Neither is set, or the file is missing or not executable (one line).
+    """
+    src = "--firmware"
+    if path is None:
+        path = os.environ.get(ENV_VAR) or None
+        src = ENV_VAR
+    if path is None:
+        raise ConfigError(f"ardurover: no binary given; pass --firmware PATH or set {ENV_VAR} to the path of "
+                          "ArduPilot's SITL binary (build/sitl/bin/ardurover after ./waf rover)")
+    p = Path(path).expanduser()
+    if not p.is_file():
+        raise ConfigError(f"{src} = {str(path)!r}: no such file; expected the path of the ardurover SITL binary")
+    if not os.access(p, os.X_OK):
+        raise ConfigError(f"{src} = {str(path)!r}: not executable; expected the path of the ardurover SITL binary")
+    return p.resolve()
+
+
+def rover_defaults_for(binary: Path) -> Path | None:
+    """ArduPilot's own SITL rover defaults for ``binary``: ``rover.parm`` beside it, or
+    ``Tools/autotest/default_params/rover.parm`` of the checkout it was built in
+    (``<checkout>/build/sitl/bin/ardurover``); None if neither exists."""
+    beside = binary.parent / "rover.parm"
+    if beside.is_file():
+        return beside
+    for up in binary.parents[:4]:
+        cand = up / "Tools" / "autotest" / "default_params" / "rover.parm"
+        if cand.is_file():
+            return cand
+    return None
+
+
+class InstanceLock:
+    """An exclusive ``flock`` on ``odrc-ardurover-<N>.lock`` in the temp folder."""
+
+    def __init__(self, n: int, fh) -> None:
+        self.n, self._fh = n, fh
+
+    def release(self) -> None:
+        if self._fh is not None:
+            try:
+                fcntl.flock(self._fh, fcntl.LOCK_UN)
+            finally:
+                self._fh.close()
+                self._fh = None
+
+
+def claim_instance(first: int = 0) -> InstanceLock:
+    """The lowest instance number >= ``first`` that no other odrc run holds."""
+    folder = Path(tempfile.gettempdir())
+    for n in range(first, MAX_INSTANCE):
+        fh = open(folder / f"odrc-ardurover-{n}.lock", "a+")
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            fh.close()
+            continue
+        return InstanceLock(n, fh)
+    raise ConfigError(f"ardurover instance: all of {first}..{MAX_INSTANCE - 1} are in use by other runs")
+
+
+@dataclass(frozen=True)
+class Home:
+    """``--home``: WGS84 latitude, longitude (deg), altitude of the surface (m), heading (deg)."""
+
+    lat_deg: float = 36.80
+    lon_deg: float = -121.90
+    alt_m: float = 0.0
+    heading_deg: float = 0.0
+
+    def __post_init__(self) -> None:
+        check_range("home.lat_deg", self.lat_deg, -90.0, 90.0)
+        check_range("home.lon_deg", self.lon_deg, -180.0, 180.0)
+        check_range("home.alt_m", self.alt_m, -1000.0, 10000.0)
+        check_range("home.heading_deg", self.heading_deg, -360.0, 360.0)
+
+    def arg(self) -> str:
+        return f"{self.lat_deg:.7f},{self.lon_deg:.7f},{self.alt_m:.2f},{self.heading_deg % 360.0:.1f}"
+
+
+class ArduRover:
+    """One ``ardurover`` child process (module docstring).
+
+    Parameters
+    ----------
+    binary : path of ardurover (see :func:`find_ardurover`).
+    run_dir : folder to run in (created).
+    json_port : our UDP port for servo packets (``--sim-port-out``).
+    mavlink_port : our TCP listener for its SERIAL0 (``--serial0 tcpclient:127.0.0.1:PORT``).
+    rate_hz : ``--rate`` (integer Hz; the physics rate).
+    home : ``--home``.
+    speedup : ``--speedup``.
+    extra_defaults : parameter files loaded between ArduPilot's rover defaults and ours.
+    use_rover_defaults : load ArduPilot's ``rover.parm`` when found (:func:`rover_defaults_for`).
+    """
+
+    def __init__(self, binary: Path, run_dir: str | os.PathLike, *, json_port: int, mavlink_port: int,
+                 rate_hz: int, home: Home = Home(), speedup: float = 1000.0,
+                 extra_defaults: tuple[Path, ...] = (), use_rover_defaults: bool = True) -> None:
+        self.binary = Path(binary)
+        self.run_dir = Path(run_dir)
+        if not (isinstance(rate_hz, int) and 10 <= rate_hz <= 10000):
+            raise ConfigError(f"rate_hz = {rate_hz!r}: expected a whole number of Hz in 10..10000")
+        check_range("speedup", speedup, 0.0, 1e6, low_open=True)
+        for name, port in (("json_port", json_port), ("mavlink_port", mavlink_port)):
+            if not (isinstance(port, int) and 1 <= port <= 65535):
+                raise ConfigError(f"{name} = {port!r}: expected 1..65535")
+        self.json_port, self.mavlink_port, self.rate_hz = json_port, mavlink_port, rate_hz
+        self.home, self.speedup = home, float(speedup)
+        defaults = []
+        if use_rover_defaults:
+            rd = rover_defaults_for(self.binary)
+            if rd is not None:
+                defaults.append(rd)
+        defaults += [Path(p) for p in extra_defaults]
+        defaults.append(BOAT_PARAMS)
+        for p in defaults:
+            if "," in str(p):
+                raise ConfigError(f"defaults file {str(p)!r}: a path with a comma cannot be passed to --defaults")
+        self.defaults = tuple(defaults)
+        self.proc: subprocess.Popen | None = None
+        self.instance: InstanceLock | None = None
+        self.started_at: float | None = None
+
+    def command(self, instance: int) -> list[str]:
+        """The command line for instance ``instance``."""
+        return [str(self.binary), "--model", "JSON:127.0.0.1", "--speedup", f"{self.speedup:g}",
+                "--rate", str(self.rate_hz), "-I", str(instance), "--home", self.home.arg(),
+                "--defaults", ",".join(str(p) for p in self.defaults), "-w",
+                "--sim-port-out", str(self.json_port),
+                "--serial0", f"tcpclient:127.0.0.1:{self.mavlink_port}"]
+
+    @property
+    def stdout_path(self) -> Path:
+        return self.run_dir / "ardurover.out"
+
+    @property
+    def stderr_path(self) -> Path:
+        return self.run_dir / "ardurover.err"
+
+    def start(self) -> "ArduRover":
+        """Start the process (its own process group); returns self."""
+        if self.proc is not None:
+            return self
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        self.instance = claim_instance()
+        cmd = self.command(self.instance.n)
+        (self.run_dir / "ardurover.cmd").write_text(" ".join(cmd) + "\n")
+        out = open(self.stdout_path, "wb")
+        err = open(self.stderr_path, "wb")
+        try:
+            self.proc = subprocess.Popen(cmd, cwd=self.run_dir, stdin=subprocess.DEVNULL, stdout=out, stderr=err,
+                                         start_new_session=True)
+        except OSError as exc:
+            self.instance.release()
+            self.instance = None
+            raise ConfigError(f"ardurover = {str(self.binary)!r}: cannot start ({exc.strerror})") from None
+        finally:
+            out.close()
+            err.close()
+        self.started_at = time.monotonic()
+        return self
+
+    @property
+    def pid(self) -> int | None:
+        return None if self.proc is None else self.proc.pid
+
+    def exit_reason(self) -> str | None:
+        """None while running; otherwise why it is not (exit code or signal, last stderr line)."""
+        if self.proc is None:
+            return "not started"
+        code = self.proc.poll()
+        if code is None:
+            return None
+        how = f"killed by signal {-code}" if code < 0 else f"exited with code {code}"
+        tail = ""
+        try:
+            lines = [ln for ln in self.stderr_path.read_text(errors="replace").splitlines() if ln.strip()]
+            if lines:
+                tail = f" (last stderr line: {lines[-1][:200]})"
+        except OSError:
+            pass
+        return f"ardurover {how}{tail}"
+
+    def stop(self, timeout_s: float = 2.0, keep_alive: Callable[[], object] | None = None) -> int | None:
+        """SIGTERM to the process group, SIGKILL after ``timeout_s``; returns the exit code.
+
+        ardurover acts on SIGTERM between two JSON frames only: while its physics answers it
+        exits cleanly (code 0) within a few frames, but blocked in its receive loop it never
+        does (measured).  ``keep_alive`` is called repeatedly meanwhile to keep the frames
+        going (:meth:`hil.ardupilot_json.ArduPilotJson.keep_alive`).
+        """
+        proc = self.proc
+        try:
+            if proc is None:
+                return None
+            if proc.poll() is None:
+                for sig, wait in ((signal.SIGTERM, timeout_s), (signal.SIGKILL, 5.0)):
+                    try:
+                        os.killpg(proc.pid, sig)
+                    except ProcessLookupError:
+                        break
+                    deadline = time.monotonic() + wait
+                    while proc.poll() is None and time.monotonic() < deadline:
+                        if keep_alive is not None and sig == signal.SIGTERM:
+                            keep_alive()
+                        else:
+                            time.sleep(0.02)
+                    if proc.poll() is not None:
+                        break
+            return proc.poll()
+        finally:
+            if self.instance is not None:
+                self.instance.release()
+                self.instance = None
+
+    def __enter__(self) -> "ArduRover":
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()

@@ -1,0 +1,86 @@
+"""Pieces every command module shares: the ``--scenario`` option, list options, error reporting,
+and the contract of an external pilot that ``odrc run --controller NAME`` can start.
+
+Used by :mod:`odrc.cli`, :mod:`odrc.runner_cli`, :mod:`odrc.regress_cli` and :mod:`hil.cli`;
+it imports nothing of theirs, so any of them may import it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from dataclasses import dataclass
+from typing import Any, Callable, Iterable
+
+from .errors import ConfigError, OdrcError
+
+#: Scenario of a command run without ``--scenario``.
+DEFAULT_SCENARIO = "paper"
+
+
+def add_scenario_argument(p: argparse.ArgumentParser, default: str = DEFAULT_SCENARIO) -> None:
+    """Add ``--scenario NAME|FILE`` to a command."""
+    p.add_argument("--scenario", default=default, metavar="NAME|FILE",
+                   help=f"shipped scenario name or TOML file (default: {default})")
+
+
+def parse_list(option: str, text: str, accepted: Iterable[str] | None = None) -> list[str]:
+    """A comma-separated option value as a list; each item checked against ``accepted``."""
+    items = [s.strip() for s in str(text).split(",") if s.strip()]
+    if not items:
+        raise ConfigError(f"{option} = {text!r}: expected a comma-separated list of names")
+    if accepted is not None:
+        accepted = tuple(accepted)
+        for item in items:
+            if item not in accepted:
+                raise ConfigError(f"{option} = {text!r}: {item!r} is not accepted; expected names from "
+                                  f"{', '.join(accepted)}")
+    return items
+
+
+def check_duration(option: str, seconds: float | None) -> float | None:
+    """``seconds`` unchanged if it is None (the scenario's) or > 0; else a one-line error."""
+    if seconds is not None and not seconds > 0:
+        raise ConfigError(f"{option} = {seconds}: expected a number of seconds > 0")
+    return seconds
+
+
+def report_errors(handler: Callable[[argparse.Namespace], int], args: argparse.Namespace) -> int:
+    """Run a command handler; our errors become one line on stderr and an exit code.
+
+    ConfigError (bad input) exits 2, any other OdrcError (a failed design, a blow-up) 1.
+    """
+    try:
+        return handler(args)
+    except ConfigError as exc:
+        print(f"odrc: error: {exc}", file=sys.stderr)
+        return 2
+    except OdrcError as exc:
+        print(f"odrc: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 1
+
+
+@dataclass(frozen=True)
+class PeerPilot:
+    """An external pilot of ``odrc run``: a controller that runs in another program, on a link.
+
+    Its name is a registry entry without a builder (:mod:`odrc.controllers.registry`); the
+    package that talks to it (``hil``) supplies this object to the command line, so that odrc
+    never imports that package outside :mod:`odrc.cli`.
+
+    Attributes
+    ----------
+    name : str
+        The ``--controller`` value.
+    help : str
+        What it is, for ``odrc run --help``.
+    add_options : callable (parser) -> None
+        Adds its own options to ``odrc run`` (named so that their help says they apply to it).
+    run : callable (scenario, args) -> odrc.runner.RunResult
+        Runs the loaded scenario with the parsed ``odrc run`` arguments.
+    """
+
+    name: str
+    help: str
+    add_options: Callable[[argparse.ArgumentParser], None]
+    run: Callable[[Any, argparse.Namespace], Any]

@@ -1,0 +1,202 @@
+"""The controller registry: every controller name odrc knows, what it is and how it is built.
+
+One entry per name.  Everything else that lists controllers derives from here: the scenario
+schema (``run.controller``), :func:`odrc.controllers.make_controller`, the choices of ``odrc
+run``, ``view``, ``compare``, ``regress`` and ``sweep``, and the controllers our MAVLink
+autopilot can fly (:data:`hil.autopilot.AUTOPILOT_CONTROLLERS`).  Adding a controller is
+adding an entry (and its builder) here.
+
+Two kinds of entry:
+
+* an **in-process** controller has a builder: :func:`make_controller` calls it and the run
+  loop asks it for a rudder command every control period;
+* an **external pilot** (``build=None``) computes the rudder in another program, reached over
+  a link (``mavlink``: our autopilot in a second process).  The command line supplies how to
+  run it (:class:`odrc.cli_common.PeerPilot`); odrc itself never imports the bridge.
+
+The module imports no controller at load time (the builders import theirs when called), so
+the scenario schema can check names against it without loading SciPy.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Callable
+
+from ..errors import ConfigError
+
+CLOSED_LOOP = "closed-loop"
+MANOEUVRE = "manoeuvre"
+KINDS: tuple[str, ...] = (CLOSED_LOOP, MANOEUVRE)
+#: Rudder step of ``step`` when ``angle_rad`` is not given (rad).
+DEFAULT_STEP_RAD = math.radians(10.0)
+
+#: ``build(name, design, *, dt, reference, wave_state, rudder_limit_rad, **options)``; the
+#: arguments are checked by :func:`~odrc.controllers.make_controller` before the call.
+Builder = Callable[..., Any]
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """What one controller name is.
+
+    Attributes
+    ----------
+    name : str
+        The name users write (``--controller``, ``run.controller``).
+    kind : str
+        ``closed-loop`` (follows a heading reference) or ``manoeuvre`` (open-loop rudder
+        programme that characterises the hull: a regression case runs it alone and judges
+        its metrics two-sided).
+    options : tuple of str
+        Options it accepts besides dt, reference, wave_state and rudder_limit_rad.
+    needs_design : bool
+        Whether it needs the scenario's :class:`~odrc.design.OdrcDesign`.
+    needs_wave_state : bool
+        Whether it reads the plant's true wave state (an oracle).
+    on_autopilot : bool
+        Whether our MAVLink autopilot (``odrc autopilot``) can fly it.
+    in_suite : bool
+        Whether ``odrc regress`` runs it when no ``--controllers`` are given.
+    build : callable or None
+        Its builder; None for an external pilot (see the module docstring).
+    """
+
+    name: str
+    kind: str
+    options: tuple[str, ...] = ()
+    needs_design: bool = False
+    needs_wave_state: bool = False
+    on_autopilot: bool = False
+    in_suite: bool = False
+    build: Builder | None = None
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:  # a programming error in the table below, caught at import
+            raise ValueError(f"{self.name}: kind = {self.kind!r}: expected one of {', '.join(KINDS)}")
+
+    @property
+    def in_process(self) -> bool:
+        """Whether odrc builds it (False: an external pilot on a link)."""
+        return self.build is not None
+
+
+# --- builders (each imports its controller when called) -------------------------------------
+
+_ODRC_OPTIONS = ("compensation", "replan_s", "horizon_s", "plan_dt_s", "eps", "max_iterations")
+
+
+def _odrc(mode: str) -> Builder:
+    def build(name, design, *, dt, reference, wave_state, rudder_limit_rad, **options):
+        from .odrc_controller import OdrcController
+
+        return OdrcController(design, reference, dt=dt, mode=mode, wave_state=wave_state,
+                              rudder_limit_rad=rudder_limit_rad, name=name, **options)
+    return build
+
+
+def _lqr(name, design, *, dt, reference, wave_state, rudder_limit_rad, integral=True):
+    import numpy as np
+
+    from .lqr import LqrController
+
+    if not isinstance(integral, (bool, np.bool_)):
+        raise ConfigError(f"lqr.integral = {integral!r}: expected true or false")
+    return LqrController(design, reference, integral=bool(integral), rudder_limit_rad=rudder_limit_rad)
+
+
+def _pid(name, design, *, dt, reference, wave_state, rudder_limit_rad, **options):
+    from .pid import PidController
+
+    return PidController(design.model, reference, rudder_limit_rad=rudder_limit_rad, **options)
+
+
+def _step(name, design, *, dt, reference, wave_state, rudder_limit_rad, angle_rad=DEFAULT_STEP_RAD,
+          t_start=0.0):
+    from .openloop import RudderStep
+
+    return RudderStep(angle_rad, t_start, rudder_limit_rad=rudder_limit_rad)
+
+
+def _turn_sign(design) -> int | None:
+    """Sign of the heading change a positive rudder causes, from the model's Nomoto gain."""
+    if design is None:
+        return None
+    from .pid import nomoto_first_order
+
+    K, _ = nomoto_first_order(design.model)
+    return 1 if K > 0 else -1
+
+
+def _zigzag(name, design, *, dt, reference, wave_state, rudder_limit_rad, **options):
+    from .openloop import ZigZag
+
+    for req in ("rudder_rad", "heading_rad"):
+        if req not in options:
+            raise ConfigError(f"zigzag.{req}: missing; expected a number > 0 (rad), or use zigzag10 / zigzag20")
+    zz = {"turn_sign": _turn_sign(design), **options}
+    return ZigZag(zz.pop("rudder_rad"), zz.pop("heading_rad"), rudder_limit_rad=rudder_limit_rad, **zz)
+
+
+def _zigzag_of(deg: float) -> Builder:
+    def build(name, design, *, dt, reference, wave_state, rudder_limit_rad, **options):
+        from .openloop import ZigZag
+
+        zz = {"turn_sign": _turn_sign(design), **options}
+        return ZigZag(math.radians(deg), math.radians(deg), rudder_limit_rad=rudder_limit_rad, name=name, **zz)
+    return build
+
+
+_ZIGZAG_OPTIONS = ("t_start", "first_side", "turn_sign")
+
+#: Every controller name, in the order the command line lists them.
+REGISTRY: dict[str, ControllerSpec] = {spec.name: spec for spec in (
+    ControllerSpec("odrc", CLOSED_LOOP, _ODRC_OPTIONS + ("derivative", "rudder_signal"), needs_design=True,
+                   on_autopilot=True, in_suite=True, build=_odrc("observer")),
+    ControllerSpec("odrc-oracle", CLOSED_LOOP, _ODRC_OPTIONS, needs_design=True, needs_wave_state=True,
+                   build=_odrc("oracle")),
+    ControllerSpec("lqr", CLOSED_LOOP, ("integral",), needs_design=True, on_autopilot=True, in_suite=True,
+                   build=_lqr),
+    ControllerSpec("pid", CLOSED_LOOP, ("natural_frequency_rad_s", "damping", "integral_ratio", "method"),
+                   needs_design=True, on_autopilot=True, in_suite=True, build=_pid),
+    ControllerSpec("step", MANOEUVRE, ("angle_rad", "t_start"), build=_step),
+    ControllerSpec("zigzag", MANOEUVRE, ("rudder_rad", "heading_rad") + _ZIGZAG_OPTIONS, build=_zigzag),
+    ControllerSpec("zigzag10", MANOEUVRE, _ZIGZAG_OPTIONS, build=_zigzag_of(10.0)),
+    ControllerSpec("zigzag20", MANOEUVRE, _ZIGZAG_OPTIONS, build=_zigzag_of(20.0)),
+    # External pilots: no builder; the command line is given how to run them (hil.cli.MAVLINK_PILOT).
+    ControllerSpec("mavlink", CLOSED_LOOP),
+)}
+
+
+def names(*, kind: str | None = None, in_process: bool | None = None, on_autopilot: bool | None = None,
+          in_suite: bool | None = None) -> tuple[str, ...]:
+    """The registered names that match every filter given (None: any), in registry order."""
+    return tuple(s.name for s in REGISTRY.values()
+                 if (kind is None or s.kind == kind) and (in_process is None or s.in_process == in_process)
+                 and (on_autopilot is None or s.on_autopilot == on_autopilot)
+                 and (in_suite is None or s.in_suite == in_suite))
+
+
+#: Every name a scenario's ``run.controller`` may hold.
+CONTROLLER_NAMES: tuple[str, ...] = names()
+#: Names :func:`~odrc.controllers.make_controller` builds.
+IN_PROCESS_NAMES: tuple[str, ...] = names(in_process=True)
+#: In-process closed-loop controllers (what ``regress --controllers`` and sweeps accept).
+CLOSED_LOOP_NAMES: tuple[str, ...] = names(kind=CLOSED_LOOP, in_process=True)
+MANOEUVRE_NAMES: tuple[str, ...] = names(kind=MANOEUVRE)
+#: What our MAVLink autopilot (``odrc autopilot``) can fly.
+AUTOPILOT_NAMES: tuple[str, ...] = names(on_autopilot=True)
+
+
+def spec_of(name: str, accepted: tuple[str, ...] = CONTROLLER_NAMES) -> ControllerSpec:
+    """The entry of ``name``, or a :class:`ConfigError` that lists the ``accepted`` names."""
+    if name not in accepted:
+        raise ConfigError(f"controller = {name!r}: expected one of {', '.join(accepted)}")
+    return REGISTRY[name]
+
+
+def is_manoeuvre(name: str) -> bool:
+    """Whether ``name`` is a registered open-loop manoeuvre."""
+    spec = REGISTRY.get(name)
+    return spec is not None and spec.kind == MANOEUVRE

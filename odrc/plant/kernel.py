@@ -1,0 +1,328 @@
+"""The hull's physics and step, written once: scalar functions that Python runs and numba compiles.
+
+Both hydrodynamics callbacks run :func:`evaluate` at every stage of every MuJoCo step on two
+float vectors: the *parameters* ``pa`` (:func:`parameters`, the one derivation from a
+:class:`PlantConfig` and the MjModel, at the offsets named below) and the *state* ``st`` of
+the run of steps (clock, stage, rudder command, current, S, d, heading).  The kernel also
+does the once-per-step work, at a step's first stage (:func:`begin_step`: servo command,
+current slope, the previous step's heading) and after its last (:func:`end_evaluation`), so
+``Plant.step`` hands a whole run of steps to ``mj_step(m, d, n)``.
+
+:mod:`odrc.plant.hydro` calls these functions as they are; :mod:`odrc.plant.fastpath`
+compiles them with ``numba.njit`` (no fastmath: same operations, same order, same bits), so
+they keep to what both run identically: float and int scalars, indexing, slicing,
+unpacking, loops, ``math`` functions, tuples.
+
+A new force term is a change here only: name its constants in the parameter layout (the
+count in ``range`` checks itself at import), derive them in :func:`parameters` and add the
+term to :func:`sway_yaw_acceleration` or :func:`hull_accelerations`.
+
+Frames: world NWU (x north, y west, z up), body FLU (x forward, y port, z up); the model's
+sway v and yaw rate r are FRD/NED: v = -y_FLU, r = -r_FLU (see ``mjcf/auv.xml``).
+
+Why prescribe accelerations (the "exact added mass" method)
+-----------------------------------------------------------
+The sway-yaw model (6)-(7) has a full 2 x 2 mass matrix T (rigid body plus added mass, with
+off-diagonal terms); a MuJoCo body has one scalar mass and a diagonal inertia, so no choice of
+body mass reproduces T, and an added-mass force computed from the previous step's
+acceleration lags one step and is unstable when the added mass exceeds the body mass.  The
+model, however, gives the accelerations themselves: (v_dot, r_dot) = rows 1-2 of (7), which
+are T^-1 applied to all the forces of (3).  So :func:`evaluate`
+
+1. forms the velocity relative to the water in the body frame, nu_r = R^T (V - v_c), and
+   the wave disturbance d(t);
+2. builds the desired generalised acceleration qacc_des of every degree of freedom:
+   sway and yaw from the model (both the printed and the coefficient model, both
+   readings); surge from a first-order speed hold u_r' = (u0 - u_r) / tau_u (thrust minus
+   drag); heave from linear damping plus net buoyancy; roll and pitch from restoring
+   (omega_n^2 (e_z x k_b), k_b = R^T e_z, i.e. a BG righting moment) and damping; rudder 0
+   (the servo adds its own);
+3. converts body to MuJoCo coordinates.  The free joint's linear DOFs are the world velocity
+   V of the body origin (= COM), so  V' = R (nu_r' + omega x nu_r) + v_c'  -- this contains
+   the term of the current turning in the body frame, d/dt (R^T v_c) = -omega x R^T v_c +
+   R^T v_c'; the angular DOFs are body-frame rates, whose derivative is prescribed directly.
+
+The callback applies it as a force (:mod:`odrc.plant.hydro`).  Because the relative-velocity
+equation with the full mass matrix is exact for a neutrally buoyant body in an accelerating
+uniform current (Froude-Krylov plus added-mass force = (m + M_A) v_c'), the v_c' term is
+physics, not a trick.  The evaluation is a function of (time, state) only, so it is correct
+under RK4 (called at every stage) as well as Euler; the wave phases of encounter "follow"
+are integrated with the same Butcher tableau (:func:`wave_disturbance`, :func:`end_evaluation`).
+"""
+
+from __future__ import annotations
+
+import math
+from math import atan2, cos
+from typing import Sequence
+
+import mujoco
+import numpy as np
+
+from ..model import GRAVITY_M_S2, coefficient_matrices
+from .config import PlantConfig
+
+# -- parameter layout, declared once: name = offset in pa ---------------------------------------
+(A11, A12, A21, A22,            # rows 1-2 of A in (7), the sway-yaw block
+ B1, B2, D1, D2,                # rows 1-2 of B (rudder) and D (wave disturbance)
+ G10, G11, G12, G13,            # rows 1-2 of G, the quadratic terms
+ G20, G21, G22, G23,
+ SIGNED,                        # 1.0: reading "signed" (v|v|, ...), 0.0: "squares"
+ U0, KU,                        # surge speed hold u_r' = ku (u0 - u_r)
+ KW, FZ,                        # heave damping 1 / tau_w and net buoyancy acceleration
+ KR, CR, KP, CP,                # roll and pitch restoring omega_n^2 and damping 2 zeta omega_n
+ COS_CHI, SIN_CHI, FOLLOW,      # wave propagation direction; 1.0 for encounter "follow"
+ H, NSTAGES, NWAVES,            # timestep (s), stages per step, N
+ IQ, IA, RATE) = range(34)      # rudder qpos index, servo actuator index, its rate limit (rad/s)
+STAGE_A = RATE + 1              # 4 x 4, row i = the tableau weights a_i,j of stage i
+STAGE_B = STAGE_A + 16          # 4, the weights b_j of the step
+STAGE_C = STAGE_B + 4           # 4, stage i is evaluated at t_k + c_i h
+WAVES = STAGE_C + 4             # N rows of 4: gain, eps, omega, kappa
+
+# -- state layout -------------------------------------------------------------------------------
+(T_K, S, STAGE,                 # step start time (s), integral S of P (m), stage (-1 = no step)
+ CN, CE, SN, SE,                # current north / east at t_k (m/s) and its slope (m/s^2)
+ D,                             # wave disturbance at the last evaluation
+ CMD,                           # rudder command of the run of steps (rad)
+ PSI_LAST, PSI_U, PENDING,      # heading after the last step (rad), unwrapped; 1.0: not yet read
+ K, NCUR) = range(14)           # steps done in the run, steps of it with a current table
+PROJ = NCUR + 1                 # 4, P = V_rel . e_wave at each stage of the step (m/s)
+NSTATE = PROJ + 4
+TWO_PI = 2.0 * math.pi
+
+#: Butcher tableaux (c, a, b) of MuJoCo's integrators (RK4_A, RK4_B of engine_forward.c)
+TABLEAU = {
+    mujoco.mjtIntegrator.mjINT_RK4: ((0.0, 0.5, 0.5, 1.0),
+                                     ((), (0.5,), (0.0, 0.5), (0.0, 0.0, 1.0)),
+                                     (1 / 6, 1 / 3, 1 / 3, 1 / 6)),
+    mujoco.mjtIntegrator.mjINT_EULER: ((0.0,), ((),), (1.0,)),
+}
+
+
+def parameters(config: PlantConfig, model: mujoco.MjModel) -> np.ndarray:
+    """The parameter vector of ``config`` on ``model`` (the layout above; the one derivation).
+
+    Wave phases: theta_i = eps_i + omega_i t - kappa_i S with kappa_i = omega_i^2 / g and
+    omega_i the wave frequency for "follow"; kappa_i = 0 and omega_i = omega_e,i otherwise.
+    """
+    if (model.nv, model.nq, model.nu, model.na) != (7, 8, 1, 1):
+        raise ValueError(f"model: expected nv, nq, nu, na = 7, 8, 1, 1 (free hull, rudder hinge and servo), "
+                         f"got {model.nv}, {model.nq}, {model.nu}, {model.na}")
+    sm, wv = config.model, config.wave
+    n = wv.n
+    pa = np.zeros(WAVES + 4 * n)
+    pa[A11:A22 + 1] = np.asarray(sm.A[:2, :2], dtype=float).ravel()
+    pa[[B1, B2]] = sm.B[:2]
+    pa[[D1, D2]] = sm.D[:2]
+    pa[G10:G13 + 1] = sm.G[0]
+    pa[G20:G23 + 1] = sm.G[1]
+    pa[SIGNED] = 1.0 if sm.reading == "signed" else 0.0
+    pa[U0], pa[KU] = config.speed_m_s, 1.0 / config.speed_time_constant_s
+    pa[KW] = 1.0 / config.heave_time_constant_s
+    # heave mass incl. added mass: body of revolution, heave = sway, m - 1/2 rho L^3 Y'vdot
+    pa[FZ] = config.net_buoyancy_n / coefficient_matrices(config.speed_m_s).T[0, 0]
+    wr, wp = 2 * math.pi / config.roll_period_s, 2 * math.pi / config.pitch_period_s
+    zeta = config.roll_pitch_damping_ratio
+    pa[KR], pa[CR] = wr * wr, 2 * zeta * wr
+    pa[KP], pa[CP] = wp * wp, 2 * zeta * wp
+    pa[COS_CHI], pa[SIN_CHI] = math.cos(wv.direction_rad), math.sin(wv.direction_rad)
+    follow = wv.encounter == "follow"
+    pa[FOLLOW] = 1.0 if follow else 0.0
+    c, a, b = TABLEAU[model.opt.integrator]
+    pa[H], pa[NSTAGES], pa[NWAVES] = float(model.opt.timestep), len(b), n
+    pa[IQ] = int(model.jnt_qposadr[model.joint("rudder").id])
+    pa[IA], pa[RATE] = model.actuator("rudder_servo").id, config.rudder_rate_rad_s
+    for i, row in enumerate(a):
+        pa[STAGE_A + 4 * i:STAGE_A + 4 * i + len(row)] = row
+    pa[STAGE_B:STAGE_B + len(b)] = b
+    pa[STAGE_C:STAGE_C + len(c)] = c
+    w = np.array(wv.frequencies_rad_s, dtype=float)
+    omega = w if follow else config.encounter_frequencies()
+    kappa = w * w / GRAVITY_M_S2 if follow else np.zeros(n)
+    pa[WAVES:] = np.column_stack([wv.gains, wv.phases_rad, omega, kappa]).ravel()
+    return pa
+
+
+def wrap_angle(a: float) -> float:
+    """a wrapped to [-pi, pi)."""
+    return (a + math.pi) % TWO_PI - math.pi
+
+
+def initial_state(psi0: float) -> list[float]:
+    """The state before the first step, heading psi0 (rad); stage -1: evaluations outside a
+    run of steps change nothing."""
+    st = [0.0] * NSTATE
+    st[STAGE] = -1.0
+    st[PSI_LAST], st[PSI_U] = wrap_angle(psi0), float(psi0)
+    return st
+
+
+def wave_rows(pa: np.ndarray) -> np.ndarray:
+    """(gain, eps, omega, kappa) of each wave component, (N, 4): a view into the array ``pa``
+    (the Python callback iterates a list of tuples made from it once)."""
+    n = int(pa[NWAVES])
+    return pa[WAVES:WAVES + 4 * n].reshape((n, 4))
+
+
+def stage_time(pa, st, stage: int) -> float:
+    """Simulation time of the evaluation in progress (s): t_k + c_i h at stage i, t_k outside a step.
+
+    This is MuJoCo's own arithmetic (engine_forward.c, read in the 3.x source): mj_RungeKutta
+    sets ``d->time = T[i-1] = time + C[i-1]*h`` with C the row sums of RK4_A (exactly 0.5,
+    0.5, 1), Euler evaluates once at ``d->time`` and mj_advance ends every step with
+    ``d->time += h``.  c_i h is exact (c_i is 0, 1/2 or 1), so the sum is rounded once, with
+    or without FMA: the time is MuJoCo's to the bit, and the compiled callback needs no access
+    to ``mjData.time``.  For the MuJoCo actually installed, tests/test_plant_fastpath.py
+    compares every evaluation with ``d.time``, and ``Plant.step`` raises if the clocks ever
+    part at a step's end.
+    """
+    if stage < 0:
+        return st[T_K]
+    return st[T_K] + pa[STAGE_C + stage] * pa[H]
+
+
+def encounter_projection(pa, wx: float, wy: float) -> float:
+    """P = V_rel . e_wave (m/s) from the world velocity relative to the water (wx north, wy west)."""
+    return wx * pa[COS_CHI] - wy * pa[SIN_CHI]
+
+
+def wave_disturbance(pa, st, stage: int, t: float, proj: float, waves) -> float:
+    """d = sum gain_i cos(eps_i + omega_i t - kappa_i S) (eq. (11)) at this evaluation.
+
+    For encounter "follow", S at stage i is S(t_k) + h sum_j a_i,j P_j (the integrator's own
+    tableau, as MuJoCo integrates the hull), and ``proj`` = P is recorded as P_i.
+    """
+    if len(waves) == 0:
+        return 0.0
+    s = st[S]
+    if pa[FOLLOW] != 0.0 and stage >= 0:
+        if stage > 0:
+            acc = 0.0
+            for j in range(stage):
+                acc += pa[STAGE_A + 4 * stage + j] * st[PROJ + j]
+            s += pa[H] * acc
+        st[PROJ + stage] = proj
+    dd = 0.0
+    for g, e, w, k in waves:
+        dd += g * cos(e + w * t - k * s)
+    return dd
+
+
+def unwrap_heading(st, qpos) -> None:
+    """Read the heading after a step: NED psi = -yaw from the hull quaternion (w, x, y, z) at
+    qpos[3:7], and psi_u += its change wrapped to [-pi, pi]."""
+    qw, qx, qy, qz = qpos[3], qpos[4], qpos[5], qpos[6]
+    psi = atan2(-2.0 * (qx * qy + qw * qz), 1.0 - 2.0 * (qy * qy + qz * qz))
+    dpsi = psi - st[PSI_LAST]
+    if dpsi > math.pi:
+        dpsi -= TWO_PI
+    elif dpsi < -math.pi:
+        dpsi += TWO_PI
+    st[PSI_U] = st[PSI_U] + dpsi
+    st[PSI_LAST] = psi
+    st[PENDING] = 0.0
+
+
+def begin_step(pa, st, qpos, act, ctrl, currents) -> None:
+    """At a step's stage 0 (its state is the previous step's result): read the previous
+    step's heading, set the servo's rate command and the current's slope over the step.
+
+    Servo: the actuator integrates ctrl into its setpoint act, so ctrl = (cmd - act) / h
+    clipped to +-rate reaches the command in one step when the rate limit allows.  Current:
+    linear from (CN, CE) at t_k to the table's value at t_k + h.
+    """
+    if st[PENDING] != 0.0:
+        unwrap_heading(st, qpos)
+    ia, h, rate = int(pa[IA]), pa[H], pa[RATE]
+    u = (st[CMD] - act[ia]) / h
+    ctrl[ia] = rate if u > rate else (-rate if u < -rate else u)
+    k = int(st[K])
+    if k < st[NCUR]:
+        st[SN] = (currents[2 * k] - st[CN]) / h
+        st[SE] = (currents[2 * k + 1] - st[CE]) / h
+
+
+def end_evaluation(pa, st, stage: int, currents) -> None:
+    """Move on to the next stage; after the step's last, advance S with the weights b, t_k by h
+    (``d->time += h``), the current to the table's value, and start the next step at stage 0
+    (the plant sets -1 after its run of steps)."""
+    if stage < 0:
+        return
+    ns = int(pa[NSTAGES])
+    if stage + 1 < ns:
+        st[STAGE] = stage + 1.0
+        return
+    if pa[FOLLOW] != 0.0 and pa[NWAVES] > 0.0:
+        acc = 0.0
+        for j in range(ns):
+            acc += pa[STAGE_B + j] * st[PROJ + j]
+        st[S] = st[S] + pa[H] * acc
+    st[T_K] = st[T_K] + pa[H]
+    k = int(st[K])
+    if k < st[NCUR]:
+        st[CN], st[CE] = currents[2 * k], currents[2 * k + 1]
+        st[SN] = st[SE] = 0.0
+    st[K] = k + 1.0
+    st[PENDING] = 1.0
+    st[STAGE] = 0.0
+
+
+def sway_yaw_acceleration(pa, v: float, r: float, delta: float, d: float) -> tuple[float, float]:
+    """(v', r') of rows 1-2 of (7), NED/FRD, for sway v (m/s), yaw rate r (rad/s), rudder delta
+    (rad) and wave disturbance d: T^-1 applied to all the forces of (3)."""
+    # one slice of the contiguous block, not 17 look-ups: the Python callback's hot spot
+    a11, a12, a21, a22, b1, b2, d1, d2, g10, g11, g12, g13, g20, g21, g22, g23, signed = pa[A11:SIGNED + 1]
+    if signed != 0.0:
+        av, ar = abs(v), abs(r)
+        f0, f1, f2, f3 = v * av, r * ar, v * ar, av * r
+    else:
+        f0, f1 = v * v, r * r
+        f2 = f3 = v * r
+    vdot = a11 * v + a12 * r + b1 * delta + d1 * d + g10 * f0 + g11 * f1 + g12 * f2 + g13 * f3
+    rdot = a21 * v + a22 * r + b2 * delta + d2 * d + g20 * f0 + g21 * f1 + g22 * f2 + g23 * f3
+    return vdot, rdot
+
+
+def hull_accelerations(pa, R: Sequence[float], ur: float, vr: float, wr: float, p: float, q: float,
+                       rr: float, vdot: float, rdot: float, sn: float, se: float):
+    """qacc_des (7 values, MuJoCo coordinates; steps 2-3 of the module's description) from the
+    body velocity relative to the water nu_r = (ur, vr, wr), the rates (p, q, rr), FLU, the
+    model's (v', r'), FRD, and the current's slope (sn, se), NED."""
+    u0, ku, kw, fz, kr, cr, kp, cp = pa[U0:CP + 1]
+    ax = ku * (u0 - ur) + q * wr - rr * vr
+    ay = -vdot + rr * ur - p * wr
+    az = -kw * wr + p * vr - q * ur
+    return (R[0] * ax + R[1] * ay + R[2] * az + sn,
+            R[3] * ax + R[4] * ay + R[5] * az - se,
+            R[6] * ax + R[7] * ay + R[8] * az + fz,
+            -kr * R[7] - cr * p,
+            kp * R[6] - cp * q,
+            -rdot, 0.0)
+
+
+def evaluate(pa, st, waves, R: Sequence[float], vel: Sequence[float], qpos, act, ctrl, currents):
+    """One evaluation of the callback: qacc_des (7 values) for the hull state (R = xmat of the
+    hull, row-major; vel, qpos, act, ctrl: MuJoCo's arrays), updating the state ``st``.
+
+    ``currents`` holds (north, east) at the end of each of the first ``st[NCUR]`` steps of the
+    run (m/s); the current stays at (CN, CE) after them.
+    """
+    stage = int(st[STAGE])
+    if stage == 0:
+        begin_step(pa, st, qpos, act, ctrl, currents)
+    t = stage_time(pa, st, stage)
+    dt = t - st[T_K]
+    sn, se = st[SN], st[SE]
+    # current at t (NED -> NWU: piecewise linear over the step) and the velocity relative to it
+    wx = vel[0] - (st[CN] + sn * dt)
+    wy = vel[1] + (st[CE] + se * dt)
+    vz = vel[2]
+    # body frame (FLU): nu_r = R^T (V - v_c)
+    ur = R[0] * wx + R[3] * wy + R[6] * vz
+    vr = R[1] * wx + R[4] * wy + R[7] * vz
+    wr = R[2] * wx + R[5] * wy + R[8] * vz
+    dd = wave_disturbance(pa, st, stage, t, encounter_projection(pa, wx, wy), waves)
+    end_evaluation(pa, st, stage, currents)
+    st[D] = dd
+    vdot, rdot = sway_yaw_acceleration(pa, -vr, -vel[5], qpos[int(pa[IQ])], dd)
+    return hull_accelerations(pa, R, ur, vr, wr, vel[3], vel[4], vel[5], vdot, rdot, sn, se)

@@ -263,3 +263,25 @@ class ArduPilotJsonSource:
     def finish(self, status: str, message: str) -> None:
         if self.proto is not None:
             self.proto.close()
+
+
+def run_ardupilot(sc, *, firmware: str | Path | None = None, duration_s: float | None = None,
+                  out_dir: str | Path | None = None, seed: int | None = None, plots: bool = True,
+                  progress: bool | None = None, stream: TextIO | None = None):
+    """``odrc run --controller ardupilot``: scenario ``sc`` flown by ArduPilot Rover SITL.
+
+    Starts ``ardurover`` (``firmware``, default ``$ODRC_ARDUPILOT_ROVER``) in
+    ``<out>/ardurover/``, runs its start-up in lockstep before the scenario's t = 0
+    (:meth:`ArduPilotSource.warmup`; its length is ``startup_s`` in ``metrics.json``), then
+    the scenario through :func:`odrc.run_loop.run_loop` with the heading targets of the
+    scenario's reference.  Returns an :class:`odrc.run_loop.RunResult`; a missing binary is a
+    one-line :class:`ConfigError` before anything is written.
+    """
+    from odrc.run_loop import run_loop
+    from odrc.runner import default_out_dir, prepare_run
+
+    setup = prepare_run(sc, seed=seed, duration_s=duration_s)
+    out = Path(out_dir) if out_dir is not None else default_out_dir(sc, "ardupilot")
+    return run_loop(setup, ArduPilotSource(firmware, stream=stream), out_dir=out, title=f"{sc.name} / ardupilot",
+                    labels={"scenario": sc.name, "controller": "ardupilot", "seed": seed}, plots=plots,
+                    progress=progress, stream=stream)

@@ -409,6 +409,23 @@ MAVLINK_PILOT = PeerPilot("mavlink", "our autopilot in a second process over MAV
                           _add_mavlink_run_options, _run_mavlink_from_args)
 
 
+def _add_ardupilot_run_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--firmware", metavar="PATH", default=None,
+                   help="with --controller ardupilot: the ardurover binary (default: $ODRC_ARDUPILOT_ROVER)")
+
+
+def _run_ardupilot_from_args(sc, args: argparse.Namespace):
+    from .ardupilot_source import run_ardupilot
+
+    return run_ardupilot(sc, firmware=args.firmware, duration_s=args.duration, out_dir=args.out, seed=args.seed,
+                         plots=not args.no_plots, progress=None if not args.quiet else False)
+
+
+#: ``odrc run --controller ardupilot``: ArduPilot Rover SITL as a child process (JSON physics link).
+ARDUPILOT_PILOT = PeerPilot("ardupilot", "ArduPilot Rover SITL (ardurover) in GUIDED, started as a child process",
+                            _add_ardupilot_run_options, _run_ardupilot_from_args)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m hil hil|autopilot ...``: the two commands without odrc's own CLI (same exit codes)."""
     parser = argparse.ArgumentParser(prog="python -m hil", description=__doc__.splitlines()[0])

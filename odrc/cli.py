@@ -83,13 +83,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _hil_parts() -> tuple[Callable[[argparse._SubParsersAction], None], tuple[PeerPilot, ...]]:
     """The one door from odrc to hil: the function that registers ``odrc hil`` and ``odrc
-    autopilot``, and the external pilots ``odrc run`` offers (``mavlink``).
+    autopilot``, and the external pilots ``odrc run`` offers (``mavlink``, ``ardupilot``).
 
     hil depends on odrc, never the reverse, except here, where the command line is put together.
     """
-    from hil.cli import MAVLINK_PILOT, add_hil_commands
+    from hil.cli import ARDUPILOT_PILOT, MAVLINK_PILOT, add_hil_commands
 
-    return add_hil_commands, (MAVLINK_PILOT,)
+    return add_hil_commands, (MAVLINK_PILOT, ARDUPILOT_PILOT)
 
 
 def _scenarios(args: argparse.Namespace) -> int:

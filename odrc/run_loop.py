@@ -95,6 +95,12 @@ class RudderSource(Protocol):
     nothing behind), ``start`` inside the run (a peer is waited for here; the run's wall
     time starts after it), ``exchange`` once per exchange and ``row`` for each logged one,
     then ``metrics`` and ``finish`` however the run ended.
+
+    Optional: ``warmup(plant, stop) -> float``, for a firmware that needs simulated time
+    before it steers (ArduPilot's EKF, arming).  The loop calls it after ``start``; it steps
+    the plant in lockstep and returns the simulated seconds it took (its own metrics report
+    them).  The loop then resets the plant (:meth:`odrc.plant.Plant.reset`), so the
+    scenario's t = 0 and its metrics begin with the firmware already steering.
     """
 
     #: Columns logged after :data:`odrc.recorder.LOG_COLUMNS`.
@@ -272,6 +278,14 @@ def run_loop(setup: RunSetup, source: RudderSource, *, out_dir: Path, title: str
         try:
             with outcome.catching(*source.swallowed), StopRequest() as stop:
                 cadence = source.start(Path(out_dir), stop) or cadence
+                warmup = getattr(source, "warmup", None)
+                if warmup is not None:
+                    # a firmware's start-up (EKF, arming) in lockstep on the plant, before t = 0;
+                    # then the scenario starts from its initial state, out of the metrics
+                    startup_wall = time.monotonic()
+                    warmup(plant, stop)
+                    plant.reset()
+                    labels = {**labels, "startup_wall_s": time.monotonic() - startup_wall}
                 n = int(round(setup.duration_s / cadence.exchange_dt_s))
                 meter.restart()
                 wall0 = meter.start

@@ -3,8 +3,8 @@ the GUIDED client (hil.ardupilot_gcs).
 
 The codec and lockstep tests use the real MuJoCo plant and a fake ArduPilot that speaks the
 real packet format over UDP on 127.0.0.1.  The flight test runs the real ``ardurover``
-binary named by ``ODRC_ARDUPILOT_ROVER`` against the real plant; it drives the loop with a
-small local driver (:func:`fly`) until the run loop takes the protocol as a part.
+binary named by ``ODRC_ARDUPILOT_ROVER`` against the real plant, through the one run loop
+(:func:`hil.ardupilot_source.run_ardupilot`, what ``odrc run --controller ardupilot`` calls).
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 from hil.ardupilot_gcs import GcsConfig, yaw_quaternion
-from hil.ardupilot_source import ArduPilotJsonSource, ArduPilotSource
+from hil.ardupilot_source import ArduPilotJsonSource, ArduPilotSource, run_ardupilot
 from hil.ardupilot_json import (MAGIC_16, MAGIC_32, ArduPilotJson, JsonConfig, LockstepTimeout, PwmMap,
                                 ServoPacketError, decode_state, encode_servo_packet, encode_state,
                                 parse_servo_packet)
@@ -29,6 +29,7 @@ from hil.firmware import BOAT_PARAMS, ENV_VAR, ArduRover, claim_instance, find_a
 from hil.frames import quat_to_dcm, quat_to_euler
 from odrc.errors import ConfigError
 from odrc.plant import Plant
+from odrc.recorder import read_log
 from odrc.runner import prepare_run
 from odrc.scenario import load_scenario
 
@@ -444,96 +445,46 @@ STEP_DEG = 30.0
 HOLD_S, STEP_S = 3.0, 25.0
 
 
-def fly(binary, run_dir, setup, plan, **options):
-    """A local driver loop standing in for the run loop (odrc.run_loop) until it has a start-up
-    phase: :class:`hil.ardupilot_source.ArduPilotSource` through prepare / start / warmup /
-    exchange / row / metrics / finish on the real plant, then ``plan`` [(seconds, heading_deg)]
-    from the moment ArduPilot steers; finally the firmware is killed mid-run."""
-    plan_t: list[tuple[float, float]] = []
-
-    def reference(t):
-        hdg = 0.0
-        for t_from, h in plan_t:
-            if t >= t_from:
-                hdg = h
-        return math.radians(hdg)
-
-    src = ArduPilotSource(binary, **options)
-    log = {k: [] for k in ("t", "psi", "steering", "rudder", "ap_yaw", "ref", "armed")}
-    with Plant(setup.plant) as plant:
-        try:
-            cadence = src.prepare(plant, dataclasses.replace(setup, reference=reference))
-            assert cadence.steps_per_exchange == 1
-            src.start(run_dir)
-            w0 = time.monotonic()
-            startup = src.warmup(plant)
-            t = plant.time
-            for dur, hdg in plan:
-                plan_t.append((t, hdg))
-                t += dur
-            t_end, k = t, 0
-            while True:
-                meas = plant.measurement()
-                last = meas.t >= t_end - 1e-9
-                rudder = src.exchange(meas, k, last)
-                if k % cadence.log_every == 0 or last:
-                    psi_ref, extra = src.row(meas)
-                    for key, v in (("t", meas.t), ("psi", meas.psi), ("steering", extra["steering"]),
-                                   ("rudder", rudder), ("ap_yaw", extra["ap_yaw"]), ("ref", psi_ref),
-                                   ("armed", extra["armed"])):
-                        log[key].append(v)
-                if last:
-                    break
-                plant.step(rudder, cadence.steps_per_exchange)
-                k += 1
-            wall = time.monotonic() - w0
-            sim = meas.t
-            frames_run = src.proto.counters.frames
-            # the firmware killed mid-run: the protocol says so instead of hanging
-            os.killpg(src.firmware.pid, signal.SIGKILL)
-            src.firmware.proc.wait(10)
-            try:
-                plant.step(rudder)
-                src.exchange(plant.measurement(), k + 1, False)
-                killed = None
-            except LockstepTimeout as exc:
-                killed = str(exc)
-            metrics = src.metrics(wall)
-        finally:
-            src.finish("completed", "")
-    out = {key: np.array(v, dtype=float) for key, v in log.items()}
-    return out, dict(proto=metrics["ardupilot"]["json"], gcs=metrics["ardupilot"]["gcs"], startup=startup,
-                     wall=wall, sim=sim, steps=int(round(sim / setup.plant.physics_dt_s)), frames_run=frames_run,
-                     killed=killed, exit=metrics["ardupilot"]["firmware"]["exit"], t0=plan_t[0][0])
-
-
 @pytest.fixture(scope="module")
-def flight(tmp_path_factory, calm):
+def flight(tmp_path_factory):
+    """``odrc run --controller ardupilot`` (hil.ardupilot_source.run_ardupilot, the one run loop)
+    on the calm scenario with a heading schedule 0 -> +30 deg (t = 3 s) -> -30 deg (t = 28 s):
+    ArduPilot's start-up runs in lockstep before t = 0, then the plant is reset."""
     binary = _binary()
-    plan = [(HOLD_S, 0.0), (STEP_S, STEP_DEG), (STEP_S, -STEP_DEG)]
-    log, info = fly(binary, tmp_path_factory.mktemp("ardurover"), calm, plan)
-    p = info["proto"]
-    print(f"\nardurover lockstep: {info['frames_run']} frames, {info['sim']:.1f} s simulated in "
-          f"{info['wall']:.2f} s wall = {info['frames_run'] / info['wall']:.0f} frames/s, "
-          f"{info['sim'] / info['wall']:.1f}x real time; start-up (armed in GUIDED) {info['startup']:.2f} s "
-          f"simulated; milestones {info['gcs']['milestones']}")
-    return log, info
+    sc = load_scenario("calm").with_overrides({
+        "reference": {"heading_deg": 0.0, "steps": [[HOLD_S, STEP_DEG], [HOLD_S + STEP_S, -STEP_DEG]]},
+        "run": {"duration_s": HOLD_S + 2 * STEP_S}})
+    out = tmp_path_factory.mktemp("ardupilot-run")
+    result = run_ardupilot(sc, firmware=binary, out_dir=out, plots=False)
+    log = read_log(result.log_path)
+    m = result.metrics
+    print(f"\nardurover through the run loop: {m['sim_s']:.1f} s simulated in {m['wall_s']:.2f} s wall "
+          f"({m['rtf']:.1f}x real time), start-up {m['startup_s']:.2f} s simulated in {m['startup_wall_s']:.2f} s; "
+          f"milestones {m['ardupilot']['gcs']['milestones']}")
+    return log, result
 
 
-def test_ardurover_starts_up_in_lockstep(flight):
-    log, info = flight
-    ms = info["gcs"]["milestones"]
-    assert ms["ekf_using_gps"] <= ms["guided"] <= ms["armed"] <= info["startup"]
-    assert info["gcs"]["armed"] and info["gcs"]["custom_mode"] == 15
-    c = info["proto"]["counters"]
-    assert info["frames_run"] == info["steps"]          # one new frame per physics step, none lost
-    assert all(v == 0 for v in info["proto"]["faults"].values()), info["proto"]["faults"]
-    assert c["frame_rate_mismatch"] <= 1                # only the boot frame (compiled default 1200 Hz)
-    assert info["proto"]["frame_rate_hz"] == 250
-    # GUIDED never timed out: the targets kept coming well inside its 3 s, and the mode stayed GUIDED
-    assert info["gcs"]["targets_sent"] >= (2 * STEP_S + HOLD_S) / 0.2 - 1
-    assert info["gcs"]["max_target_gap_s"] < 0.25
-    assert info["gcs"]["mode_changes"][-1][2] == 15 and info["gcs"]["mode_changes"][-1][0] <= ms["guided"]
+def test_ardurover_starts_up_in_lockstep_before_the_scenario(flight):
+    log, result = flight
+    m = result.metrics
+    assert result.status == "completed", result.message
+    gcs, proto = m["ardupilot"]["gcs"], m["ardupilot"]["json"]
+    ms = gcs["milestones"]
+    assert ms["ekf_using_gps"] <= ms["guided"] <= ms["armed"] <= m["startup_s"]
+    assert gcs["armed"] and gcs["custom_mode"] == 15
+    # the scenario starts at t = 0 after the reset, with ArduPilot already armed in GUIDED
+    assert log["t"][0] == 0.0 and np.all(log["armed"] == 1.0) and np.all(log["guided"] == 1.0)
+    assert m["sim_s"] == pytest.approx(HOLD_S + 2 * STEP_S)
+    # one new frame per physics step (start-up and scenario), none lost, no fault of any kind
+    steps = int(round((m["startup_s"] + m["sim_s"]) / DT))
+    assert proto["counters"]["frames"] in (steps, steps + 1)      # + the frame that ends the run
+    assert all(v == 0 for v in proto["faults"].values()), proto["faults"]
+    assert proto["counters"]["frame_rate_mismatch"] <= 1          # only the boot frame (compiled default 1200 Hz)
+    assert proto["frame_rate_hz"] == 250
+    # GUIDED never timed out: the targets kept coming well inside its 3 s
+    assert gcs["max_target_gap_s"] < 0.25
+    assert gcs["mode_changes"][-1][2] == 15
+    assert m["ardupilot"]["firmware"]["exit"] is not None          # stopped at the end of the run
 
 
 def _window(log, t0, t1):
@@ -542,10 +493,9 @@ def _window(log, t0, t1):
 
 
 def test_positive_heading_command_turns_to_starboard(flight):
-    log, info = flight
-    t0 = info["t0"] + HOLD_S
-    w = _window(log, t0, t0 + STEP_S)
-    early = _window(log, t0 + 0.1, t0 + 3.0)
+    log, _ = flight
+    w = _window(log, HOLD_S, HOLD_S + STEP_S)
+    early = _window(log, HOLD_S + 0.1, HOLD_S + 3.0)
     assert early["steering"].mean() > 0.2               # ArduPilot steers to starboard (PWM above 1500)
     assert np.degrees(w["psi"]).max() > 0.7 * STEP_DEG   # and the hull's heading went up
     assert np.degrees(w["psi"][-1]) > 0.5 * STEP_DEG
@@ -554,8 +504,8 @@ def test_positive_heading_command_turns_to_starboard(flight):
 
 
 def test_negative_heading_command_turns_to_port(flight):
-    log, info = flight
-    t0 = info["t0"] + HOLD_S + STEP_S
+    log, _ = flight
+    t0 = HOLD_S + STEP_S
     w = _window(log, t0, t0 + STEP_S)
     early = _window(log, t0 + 0.1, t0 + 3.0)
     assert early["steering"].mean() < -0.2
@@ -563,10 +513,47 @@ def test_negative_heading_command_turns_to_port(flight):
     assert abs(np.degrees(w["ap_yaw"][-1] - w["psi"][-1])) < 5.0
 
 
-def test_killed_firmware_ends_the_wait_with_a_reason(flight):
-    _, info = flight
-    assert info["killed"] is not None and "signal 9" in info["killed"]
-    assert "signal 9" in info["exit"]
+def test_firmware_killed_mid_run_ends_it_with_a_reason_and_keeps_every_row(tmp_path):
+    """SIGKILL to ardurover during the scenario: status error naming the signal, every logged
+    row kept in log.csv and counted in metrics.json."""
+    binary = _binary()
+    sc = load_scenario("calm").with_overrides({"run": {"duration_s": 200.0}})
+    out = tmp_path / "run"
+    started = threading.Event()
+
+    def kill_when_flying():
+        deadline = time.monotonic() + 600.0          # hang guard only: the run takes seconds
+        while time.monotonic() < deadline:
+            log = out / "log.csv"
+            if log.exists() and log.read_text().count("\n") > 50:     # 2 s of the scenario logged
+                started.set()
+                os.killpg(_ardurover_pid(out), signal.SIGKILL)   # it leads its own process group
+                return
+            time.sleep(0.01)
+
+    killer = threading.Thread(target=kill_when_flying, daemon=True)
+    killer.start()
+    result = run_ardupilot(sc, firmware=binary, out_dir=out, plots=False)
+    killer.join(60)
+    assert started.is_set()
+    assert result.status == "error" and "signal 9" in result.message, result.message
+    rows = read_log(result.log_path)
+    assert result.metrics["rows"] == rows["t"].size > 50
+    assert 0.0 < result.metrics["sim_s"] < 200.0
+    assert "signal 9" in result.metrics["ardupilot"]["firmware"]["exit"]
+
+
+def _ardurover_pid(out):
+    """The pid of the ardurover running in ``out/ardurover`` (from /proc: its working directory)."""
+    want = str((out / "ardurover").resolve())
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                if os.readlink(f"/proc/{entry}/cwd") == want:
+                    return int(entry)
+            except OSError:
+                continue
+    raise AssertionError(f"no ardurover process running in {want}")
 
 
 def test_clean_stop_keeps_the_frames_going_until_ardurover_exits(tmp_path, calm):

@@ -209,3 +209,37 @@ def test_runs_are_deterministic():
             out.append(plant.measurement())
     a, b = out
     assert (a.psi, a.v, a.r, a.x, a.y, a.current_n) == (b.psi, b.v, b.r, b.x, b.y, b.current_n)
+
+
+@pytest.mark.parametrize("callback", ["python", "compiled"])
+def test_reset_gives_the_run_of_a_new_plant_bit_for_bit(callback):
+    """A firmware's start-up phase runs on the plant, then Plant.reset() starts the scenario at t = 0."""
+    if callback == "compiled":
+        pytest.importorskip("numba")
+    cfg = PlantConfig(coefficient_model(), current=CurrentConfig(0.3, 1.0, speed_std_m_s=0.1, seed=5),
+                      wave=WaveConfig((0.6, 0.3), (4000.0, 2500.0), encounter="follow"), callback=callback)
+
+    def run(plant):
+        plant.step(0.2, 300)
+        plant.step(-0.1, 200)
+        m = plant.measurement()
+        return m, plant.data.qpos.tobytes(), plant.data.qvel.tobytes(), plant.data.act.tobytes()
+
+    with Plant(cfg) as plant:
+        fresh = run(plant)
+    with Plant(cfg) as plant:
+        plant.step(0.35, 700)                 # a start-up phase that turns the hull
+        assert plant.time > 2.0 and plant.measurement().psi != 0.0
+        plant.reset()
+        assert plant.time == 0.0
+        again = run(plant)
+    assert again[1:] == fresh[1:]
+    a, b = again[0], fresh[0]
+    assert (a.t, a.psi, a.psi_unwrapped, a.v, a.r, a.wave_d, a.current_n, a.current_e, a.rudder) == \
+        (b.t, b.psi, b.psi_unwrapped, b.v, b.r, b.wave_d, b.current_n, b.current_e, b.rudder)
+
+
+def test_reset_outside_with_block_is_refused(cfg):
+    plant = Plant(cfg)
+    with pytest.raises(PlantBusyError):
+        plant.reset()

@@ -146,3 +146,22 @@ def test_run_offers_every_in_process_controller_and_the_mavlink_peer(capsys):
     with pytest.raises(SystemExit):  # the viewer runs in-process controllers only
         parser.parse_args(["view", "--controller", "mavlink"])
     assert "invalid choice: 'mavlink'" in capsys.readouterr().err
+
+
+def test_every_external_pilot_of_the_registry_has_its_peer_on_the_command_line():
+    from odrc.cli import build_parser
+    from odrc.controllers.registry import CONTROLLER_NAMES, IN_PROCESS_NAMES
+
+    external = [n for n in CONTROLLER_NAMES if n not in IN_PROCESS_NAMES]
+    args = build_parser().parse_args(["run", "--controller", "ardupilot", "--firmware", "/no/such/ardurover"])
+    assert sorted(args.peers) == sorted(external) and args.firmware == "/no/such/ardurover"
+
+
+def test_ardupilot_without_firmware_is_one_line_and_writes_nothing(tmp_path):
+    out = tmp_path / "run"
+    res = run_cli("run", "--scenario", "calm", "--controller", "ardupilot", "--firmware",
+                  str(tmp_path / "missing-ardurover"), "--out", str(out), "--quiet")
+    assert res.returncode == 2, res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("odrc: error:") and "missing-ardurover" in lines[0]
+    assert not out.exists()

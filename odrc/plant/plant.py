@@ -286,6 +286,25 @@ class Plant:
                                   f"mjData.time {d.time!r} s: MuJoCo no longer advances time as "
                                   "kernel.stage_time assumes")
 
+    def reset(self) -> None:
+        """Back to the configured initial state, inside the ``with`` block: time 0, the initial
+        pose and velocities, the rudder at 0, the waves and the current from their start (the
+        current's random process re-seeded from its config).
+
+        The run after a reset is bit for bit the run of a new plant with the same config (a
+        firmware's start-up phase runs on the plant, then the scenario starts at t = 0).
+        """
+        self._check_active()
+        hy = self._hydro
+        for i, value in enumerate(kernel.initial_state(self.config.psi0_rad)):
+            hy.state[i] = value     # in place: the compiled callback holds the buffer's address
+        self._current = Current(self.config.current)
+        hy.cn, hy.ce = self._current.velocity()
+        self._cmd = 0.0
+        self._reset_state()         # mj_resetData keeps every array where it is
+        mujoco.mj_forward(self._model, self._data)
+        self._dirty = False
+
     def _forward(self) -> None:
         if self._dirty:
             mujoco.mj_forward(self._model, self._data)

@@ -29,6 +29,9 @@ from .placement import AUTOPILOT_CPU_CHOICES, check_autopilot_cpu, shared_cpu
 STATE_CHOICES = ("truth", "estimated")
 DEFAULT_LISTEN = "tcp:127.0.0.1:4560"
 DEFAULT_GCS = "udp:127.0.0.1:14550"
+DEFAULT_JSON_LISTEN = "udp:127.0.0.1:9002"
+#: Simulator protocols of ``odrc hil``.
+PROTOCOLS = ("px4", "ardupilot-json")
 
 
 # -- scenario passing -------------------------------------------------------------------------
@@ -133,13 +136,19 @@ def _common(p: argparse.ArgumentParser) -> None:
 
 def add_hil_commands(sub: argparse._SubParsersAction) -> None:
     """Register ``odrc hil`` and ``odrc autopilot`` (each with ``handler=``)."""
-    p = sub.add_parser("hil", help="serve the plant to PX4 SITL (or odrc autopilot) over MAVLink",
-                       description="MAVLink HIL bridge: the simulator side of PX4's simulator protocol "
+    p = sub.add_parser("hil", help="serve the plant to PX4 SITL (or odrc autopilot) over MAVLink, or to ArduPilot SITL",
+                       description="HIL bridge: the simulator side of PX4's simulator protocol "
                                    "(TCP server; HIL_SENSOR, HIL_GPS, HIL_STATE_QUATERNION out; "
-                                   "HIL_ACTUATOR_CONTROLS in).")
+                                   "HIL_ACTUATOR_CONTROLS in), or with --protocol ardupilot-json of ArduPilot's "
+                                   "SITL JSON backend (UDP; the lockstep and sensor options are PX4's).")
     _common(p)
-    p.add_argument("--listen", default=DEFAULT_LISTEN, metavar="tcp:HOST:PORT",
-                   help=f"where to listen (default {DEFAULT_LISTEN}; PX4 instance i connects to 4560+i)")
+    p.add_argument("--protocol", choices=PROTOCOLS, default="px4",
+                   help="px4 (default): PX4's simulator protocol, MAVLink over TCP; ardupilot-json: ArduPilot's "
+                        "SITL JSON backend (servo packets in, JSON state out over UDP, lockstep on frame_count) "
+                        "for an ArduPilot you start with --model JSON")
+    p.add_argument("--listen", default=None, metavar="tcp:HOST:PORT|udp:HOST:PORT",
+                   help=f"where to listen (default {DEFAULT_LISTEN} for px4, PX4 instance i connects to 4560+i; "
+                        f"{DEFAULT_JSON_LISTEN} for ardupilot-json, instance i sends to 9002+10 i)")
     p.add_argument("--lockstep", choices=("strict", "bounded", "off"), default="bounded",
                    help="strict: wait for an answer to every step; bounded (default): wait at most --bound-ms, "
                         "for PX4's rover that answers at 100 Hz; off: real time, no waiting")
@@ -205,7 +214,7 @@ def bridge_config_from_args(args) -> Any:
     from .frames import GeoOrigin
     from .sensors import SensorNoise
 
-    host, port = _check_port(args.listen, "--listen", "tcp")
+    host, port = _check_port(args.listen or DEFAULT_LISTEN, "--listen", "tcp")
     if not (args.noise >= 0 and math.isfinite(args.noise)):
         raise ConfigError(f"--noise = {args.noise}: expected a scale >= 0")
     return BridgeConfig(host=host, port=port, allow_remote=args.allow_remote, lockstep=args.lockstep,
@@ -224,16 +233,44 @@ def hil_main(args) -> int:
     """Handler of ``odrc hil``."""
     from odrc.runner import summary_table
 
-    from .bridge import run_bridge
-
     sc = load_any_scenario(args.scenario)
-    cfg = bridge_config_from_args(args)
     check_duration("--duration", args.duration)
-    result = run_bridge(sc, cfg, duration_s=args.duration, out_dir=args.out, seed=args.seed,
-                        plots=not args.no_plots, progress=False if args.quiet else None, controller_label="hil")
+    if args.protocol == "ardupilot-json":
+        result = _serve_ardupilot_json(sc, args)
+    else:
+        result = _serve_px4(sc, args)
     if not args.quiet:
         print(summary_table(result))
     return 0 if result.status == "completed" else (130 if result.status == "interrupted" else 1)
+
+
+def _serve_px4(sc, args):
+    from .bridge import run_bridge
+
+    cfg = bridge_config_from_args(args)
+    return run_bridge(sc, cfg, duration_s=args.duration, out_dir=args.out, seed=args.seed,
+                        plots=not args.no_plots, progress=False if args.quiet else None, controller_label="hil")
+
+
+def _serve_ardupilot_json(sc, args):
+    """``odrc hil --protocol ardupilot-json``: the plant behind ArduPilot's JSON backend."""
+    from odrc.run_loop import run_loop
+    from odrc.runner import default_out_dir, prepare_run
+
+    from .ardupilot_json import JsonConfig
+    from .ardupilot_source import ArduPilotJsonSource
+
+    from .link import parse_endpoint
+
+    scheme, host, port = parse_endpoint(args.listen or DEFAULT_JSON_LISTEN, "udp", "127.0.0.1", 9002, "--listen")
+    if scheme not in ("udp", "udpin"):
+        raise ConfigError(f"--listen = {args.listen!r}: expected a udp: address for --protocol ardupilot-json")
+    source = ArduPilotJsonSource(JsonConfig(host=host, port=port, allow_remote=args.allow_remote))
+    setup = prepare_run(sc, seed=args.seed, duration_s=args.duration)
+    out = args.out if args.out is not None else default_out_dir(sc, "ardupilot-json")
+    return run_loop(setup, source, out_dir=out, title=f"{sc.name} / ardupilot-json",
+                    labels={"scenario": sc.name, "controller": "ardupilot-json", "seed": args.seed},
+                    plots=not args.no_plots, progress=False if args.quiet else None)
 
 
 def autopilot_config_from_args(args, sc) -> Any:

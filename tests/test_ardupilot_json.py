@@ -572,3 +572,46 @@ def test_clean_stop_keeps_the_frames_going_until_ardurover_exits(tmp_path, calm)
     assert src.firmware.proc.returncode == 0, src.firmware.exit_reason()
     assert metrics["ardupilot"]["firmware"]["exit"] == "ardurover exited with code 0 (last stderr line: Exitting)"
     assert (tmp_path / "ardurover" / "ardurover.out").read_text().count("JSON received") >= 1
+
+
+def test_odrc_hil_serves_ardupilots_json_protocol(tmp_path):
+    """``odrc hil --protocol ardupilot-json`` for a user-started ArduPilot: the CLI binds UDP on
+    127.0.0.1, says where, and runs the scenario in lockstep with whoever sends servo packets."""
+    import re
+    import subprocess
+    import sys
+
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "odrc", "hil", "--protocol", "ardupilot-json", "--listen",
+                             "udp:127.0.0.1:0", "--scenario", "calm", "--duration", "2", "--out", str(out),
+                             "--quiet", "--no-plots"], stderr=subprocess.PIPE, text=True)
+    try:
+        line = proc.stderr.readline()
+        port = int(re.search(r"udp:127\.0\.0\.1:(\d+)", line).group(1))
+        fake = FakeArduPilot(port, 600, drop_at=10**9)
+        fake.start()
+        rc = proc.wait(120)                     # hang guard only: the run takes about a second
+        fake.join(10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.stderr.close()
+    assert rc == 0
+    rows = read_log(out / "log.csv")
+    assert rows["t"][-1] == pytest.approx(2.0) and rows["frame_count"][-1] == 499   # frames 0..499: 2 s at 250 Hz
+    import json
+
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["status"] == "completed" and m["ardupilot"]["json"]["counters"]["skipped_frames"] == 0
+    assert m["ardupilot"]["json"]["counters"]["bad_length"] + m["ardupilot"]["json"]["counters"]["bad_magic"] > 0
+
+
+def test_odrc_hil_json_refuses_a_tcp_listen_address():
+    import subprocess
+    import sys
+
+    res = subprocess.run([sys.executable, "-m", "odrc", "hil", "--protocol", "ardupilot-json", "--listen",
+                          "tcp:127.0.0.1:9002", "--scenario", "calm"], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2
+    assert res.stderr.strip().splitlines() == [
+        "odrc: error: --listen = 'tcp:127.0.0.1:9002': expected a udp: address for --protocol ardupilot-json"]

@@ -153,6 +153,22 @@ def _held(v: np.ndarray) -> np.ndarray:
     return 0.5 * (v[1:] + v[:-1])
 
 
+def horizon_grid(design: OdrcDesign, x0: np.ndarray, w0: np.ndarray, horizon_s: float,
+                 dt_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The checked initial states and the grid t_n = n h on [0, horizon_s] of the iterations.
+
+    Returns ``(x0, w0, t)`` as float arrays; raises a one-line :class:`ConfigError` unless
+    dt_s > 0, horizon_s >= 10 dt_s, x0 has shape (4,) and w0 the exosystem's (2N,).
+    """
+    if not (dt_s > 0 and horizon_s >= 10 * dt_s):
+        raise ConfigError(f"horizon_s = {horizon_s!r}, dt_s = {dt_s!r}: expected dt_s > 0 and horizon_s >= 10 dt_s")
+    x0 = np.asarray(x0, float)
+    w0 = np.asarray(w0, float)
+    if x0.shape != (4,) or w0.shape != (design.F.shape[0],):
+        raise ConfigError(f"x0, w0: expected shapes (4,) and ({design.F.shape[0]},), got {x0.shape} and {w0.shape}")
+    return x0, w0, np.linspace(0.0, horizon_s, int(round(horizon_s / dt_s)) + 1)
+
+
 def successive_approximation(design: OdrcDesign, x0: np.ndarray, w0: np.ndarray, horizon_s: float,
                              dt_s: float, iterations: int) -> ApproxResult:
     """Run ``iterations`` steps of (25)-(26) on [0, horizon_s] with step ``dt_s``.
@@ -169,13 +185,7 @@ def successive_approximation(design: OdrcDesign, x0: np.ndarray, w0: np.ndarray,
     """
     if iterations < 1:
         raise ConfigError(f"iterations = {iterations!r}: expected an integer >= 1")
-    if not (dt_s > 0 and horizon_s >= 10 * dt_s):
-        raise ConfigError(f"horizon_s = {horizon_s!r}, dt_s = {dt_s!r}: expected dt_s > 0 and horizon_s >= 10 dt_s")
-    x0 = np.asarray(x0, float)
-    w0 = np.asarray(w0, float)
-    if x0.shape != (4,) or w0.shape != (design.F.shape[0],):
-        raise ConfigError(f"x0, w0: expected shapes (4,) and ({design.F.shape[0]},), got {x0.shape} and {w0.shape}")
-    t = np.linspace(0.0, horizon_s, int(round(horizon_s / dt_s)) + 1)
+    x0, w0, t = horizon_grid(design, x0, w0, horizon_s, dt_s)
     dt = t[1] - t[0]
     w = exosystem_trajectory(design.F, w0, t)
     res = ApproxResult(t=t, w=w)

@@ -71,8 +71,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .approx import (DIVERGENCE_NORM, ClosedLoop, affine_recursion, exosystem_trajectory, propagate_held,
-                     zoh_matrices)
+from .approx import (DIVERGENCE_NORM, ClosedLoop, affine_recursion, exosystem_trajectory, horizon_grid,
+                     propagate_held, zoh_matrices)
 from .design import OdrcDesign
 from .errors import ConfigError
 from .model import nonlinear_basis_jacobian
@@ -513,13 +513,7 @@ def solve_compensation(design: OdrcDesign, x0: np.ndarray, w0: np.ndarray, horiz
         raise ConfigError(f"method = {method!r}: expected one of relaxed, newton")
     if not (isinstance(max_iterations, (int, np.integer)) and max_iterations >= 1):
         raise ConfigError(f"max_iterations = {max_iterations!r}: expected an integer >= 1")
-    if not (dt_s > 0 and horizon_s >= 10 * dt_s):
-        raise ConfigError(f"horizon_s = {horizon_s!r}, dt_s = {dt_s!r}: expected dt_s > 0 and horizon_s >= 10 dt_s")
-    x0 = np.asarray(x0, float)
-    w0 = np.asarray(w0, float)
-    if x0.shape != (4,) or w0.shape != (design.F.shape[0],):
-        raise ConfigError(f"x0, w0: expected shapes (4,) and ({design.F.shape[0]},), got {x0.shape} and {w0.shape}")
-    t = np.linspace(0.0, horizon_s, int(round(horizon_s / dt_s)) + 1)
+    x0, w0, t = horizon_grid(design, x0, w0, horizon_s, dt_s)
     if nu0 is not None:
         nu0 = np.asarray(nu0, float)
         if nu0.shape != t.shape:

@@ -144,15 +144,10 @@ def run_scenario(sc: Scenario, *, controller: str | None = None, duration_s: flo
 
 
 def _controller_stats(ctrl: Any) -> dict:
-    stats = getattr(ctrl, "stats", None)
-    if stats is None:
-        return {}
-    out = {}
-    for key in ("replans", "safeguard_events", "wall_s_mean"):
-        val = getattr(stats, key, None)
-        if isinstance(val, (int, float)):
-            out[f"controller_{key}"] = val
-    return out
+    """The controller's own ``metrics.json`` entries (its ``metrics()``; e.g. the replan
+    statistics of receding-horizon ODRC), none for a controller without them."""
+    metrics = getattr(ctrl, "metrics", None)
+    return dict(metrics()) if callable(metrics) else {}
 
 
 SUMMARY_ROWS = (("rms_psi_e", "rms heading error", "deg", 180 / math.pi),

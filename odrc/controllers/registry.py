@@ -84,13 +84,16 @@ class ControllerSpec:
 
 # --- builders (each imports its controller when called) -------------------------------------
 
-_ODRC_OPTIONS = ("compensation", "replan_s", "horizon_s", "plan_dt_s", "eps", "max_iterations")
+_ODRC_OPTIONS = ("compensation", "replan_s", "horizon_s", "plan_dt_s", "eps", "max_iterations", "rudder_penalty")
 
 
-def _odrc(mode: str) -> Builder:
+def _odrc(mode: str, compensation: str | None = None) -> Builder:
+    """ODRC in ``mode``; ``compensation`` the entry's default (None: the controller's own)."""
     def build(name, design, *, dt, reference, wave_state, rudder_limit_rad, **options):
         from .odrc_controller import OdrcController
 
+        if compensation is not None:
+            options.setdefault("compensation", compensation)
         return OdrcController(design, reference, dt=dt, mode=mode, wave_state=wave_state,
                               rudder_limit_rad=rudder_limit_rad, name=name, **options)
     return build
@@ -156,6 +159,15 @@ REGISTRY: dict[str, ControllerSpec] = {spec.name: spec for spec in (
                    on_autopilot=True, in_suite=True, build=_odrc("observer")),
     ControllerSpec("odrc-oracle", CLOSED_LOOP, _ODRC_OPTIONS, needs_design=True, needs_wave_state=True,
                    build=_odrc("oracle")),
+    # The k = 1 law (g = 0) under its own names, and the convergent receding-horizon ODRC.
+    ControllerSpec("odrc-linear", CLOSED_LOOP, _ODRC_OPTIONS + ("derivative", "rudder_signal"), needs_design=True,
+                   build=_odrc("observer", "none")),
+    ControllerSpec("odrc-linear-oracle", CLOSED_LOOP, _ODRC_OPTIONS, needs_design=True, needs_wave_state=True,
+                   build=_odrc("oracle", "none")),
+    ControllerSpec("odrc-rh", CLOSED_LOOP, _ODRC_OPTIONS + ("derivative", "rudder_signal"), needs_design=True,
+                   build=_odrc("observer", "newton")),
+    ControllerSpec("odrc-rh-oracle", CLOSED_LOOP, _ODRC_OPTIONS, needs_design=True, needs_wave_state=True,
+                   build=_odrc("oracle", "newton")),
     ControllerSpec("lqr", CLOSED_LOOP, ("integral",), needs_design=True, on_autopilot=True, in_suite=True,
                    build=_lqr),
     ControllerSpec("pid", CLOSED_LOOP, ("natural_frequency_rad_s", "damping", "integral_ratio", "method"),
@@ -164,8 +176,10 @@ REGISTRY: dict[str, ControllerSpec] = {spec.name: spec for spec in (
     ControllerSpec("zigzag", MANOEUVRE, ("rudder_rad", "heading_rad") + _ZIGZAG_OPTIONS, build=_zigzag),
     ControllerSpec("zigzag10", MANOEUVRE, _ZIGZAG_OPTIONS, build=_zigzag_of(10.0)),
     ControllerSpec("zigzag20", MANOEUVRE, _ZIGZAG_OPTIONS, build=_zigzag_of(20.0)),
-    # External pilots: no builder; the command line is given how to run them (hil.cli.MAVLINK_PILOT).
+    # External pilots: no builder; the command line is given how to run them (hil.cli's
+    # MAVLINK_PILOT: our autopilot; ARDUPILOT_PILOT: ArduPilot Rover SITL firmware).
     ControllerSpec("mavlink", CLOSED_LOOP),
+    ControllerSpec("ardupilot", CLOSED_LOOP),
 )}
 
 

@@ -56,6 +56,7 @@ DEFAULT_RULES: dict[str, Rule] = {
     "controller": Rule("equal"), "seed": Rule("equal"),
     # Machine-dependent: recorded, never judged.
     "wall_s": Rule("record"), "rtf": Rule("record"), "controller_wall_s_mean": Rule("record"),
+    "controller_wall_s_p99": Rule("record"), "controller_wall_s_max": Rule("record"),
 }
 #: A numeric metric nobody has classified yet is judged two-sided, like a tracking metric.
 UNKNOWN_NUMERIC_RULE = Rule("equal", rel_tol=1e-3, abs_tol=1e-6)

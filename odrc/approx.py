@@ -92,16 +92,6 @@ def propagate_held(Phi: np.ndarray, Gamma: np.ndarray, z0: np.ndarray, u: np.nda
     return z
 
 
-def _propagate_loop(Phi, Gamma, z0, u):
-    """Reference implementation of :func:`propagate_held`: the plain per-step recursion."""
-    z = np.empty((u.shape[0] + 1, Phi.shape[0]))
-    z[0] = z0
-    Gu = u @ Gamma.T
-    for k in range(u.shape[0]):
-        z[k + 1] = Phi @ z[k] + Gu[k]
-    return z
-
-
 def exosystem_trajectory(F: np.ndarray, w0: np.ndarray, t: np.ndarray) -> np.ndarray:
     """w(t) = e^{F t} w0 for the oscillator exosystem F = [[0, I], [-Omega, 0]], shape (len(t), 2N)."""
     n = F.shape[0] // 2

@@ -103,7 +103,7 @@ def _pair_sum(y: np.ndarray) -> np.ndarray:
 
 # ----------------------------------------------------------------------------- Hessian of f
 
-def _basis_hessian(v: np.ndarray, r: np.ndarray, reading: str) -> np.ndarray:
+def basis_hessian(v: np.ndarray, r: np.ndarray, reading: str) -> np.ndarray:
     """d^2 phi_j / d(v, r)^2 of :func:`odrc.model.nonlinear_basis`, shape v.shape + (4, 2, 2).
 
     Signed reading: d^2(v|v|)/dv^2 = 2 sign(v), d^2(r|r|)/dr^2 = 2 sign(r),
@@ -135,7 +135,7 @@ def costate_hessian(design: OdrcDesign, x: np.ndarray, lam: np.ndarray) -> np.nd
     lam = np.asarray(lam, float)
     G = design.model.G
     c = lam[..., :2] @ G                                 # (..., 4): sum_i lam_i G_ij
-    Hb = _basis_hessian(x[..., 0], x[..., 1], design.model.reading)   # (..., 4, 2, 2)
+    Hb = basis_hessian(x[..., 0], x[..., 1], design.model.reading)   # (..., 4, 2, 2)
     out = np.zeros(x.shape[:-1] + (4, 4))
     out[..., :2, :2] = np.einsum("...j,...jab->...ab", c, Hb)
     return out

@@ -60,7 +60,7 @@ import scipy.integrate
 import scipy.optimize
 
 from .approx import average_index, exosystem_trajectory, successive_approximation
-from .compensation import _basis_hessian, costate_hessian  # noqa: F401 (re-exported)
+from .compensation import basis_hessian, costate_hessian  # noqa: F401 (re-exported)
 from .design import OdrcDesign
 from .errors import ConfigError
 
@@ -174,7 +174,7 @@ class _Nonlinearity:
     def hessian(self, x, lam):
         c = lam[..., :2] @ self.G
         if self.eps == 0.0:
-            Hb = _basis_hessian(x[..., 0], x[..., 1], self.model.reading)
+            Hb = basis_hessian(x[..., 0], x[..., 1], self.model.reading)
         else:
             Hb = _smooth_basis(x[..., 0], x[..., 1], self.eps)[2]
         out = np.zeros(x.shape[:-1] + (4, 4))

@@ -262,7 +262,12 @@ def run_loop(setup: RunSetup, source: RudderSource, *, out_dir: Path, title: str
     from .plant import Plant
 
     pcfg = setup.plant
-    with Plant(pcfg) as plant:
+    try:
+        plant_cm = Plant(pcfg)
+    except BaseException:
+        source.finish("error", "")     # a port the source was handed, for instance
+        raise
+    with plant_cm as plant:
         try:
             cadence = source.prepare(plant, setup)
             rec = RunRecorder(out_dir, Q=setup.design.Q, R=float(setup.design.R[0, 0]),
@@ -272,6 +277,7 @@ def run_loop(setup: RunSetup, source: RudderSource, *, out_dir: Path, title: str
             source.finish("error", "")
             raise
         meter = Progress(setup.duration_s, stream, progress)
+        in_startup = False
         outcome = RunOutcome()
         integral = ErrorIntegral()
         wall0 = time.monotonic()
@@ -283,8 +289,10 @@ def run_loop(setup: RunSetup, source: RudderSource, *, out_dir: Path, title: str
                     # a firmware's start-up (EKF, arming) in lockstep on the plant, before t = 0;
                     # then the scenario starts from its initial state, out of the metrics
                     startup_wall = time.monotonic()
+                    in_startup = True
                     warmup(plant, stop)
                     plant.reset()
+                    in_startup = False
                     labels = {**labels, "startup_wall_s": time.monotonic() - startup_wall}
                 n = int(round(setup.duration_s / cadence.exchange_dt_s))
                 meter.restart()
@@ -307,7 +315,8 @@ def run_loop(setup: RunSetup, source: RudderSource, *, out_dir: Path, title: str
             meter.done()
             wall = time.monotonic() - wall0
             status, message = outcome.status, outcome.message
-            extra_metrics = run_metrics(setup, plant.time, wall, **labels, message=message)
+            # a run stopped during a firmware's start-up has simulated none of the scenario
+            extra_metrics = run_metrics(setup, 0.0 if in_startup else plant.time, wall, **labels, message=message)
             try:
                 extra_metrics.update(source.metrics(wall))
             finally:

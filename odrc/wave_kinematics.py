@@ -37,9 +37,9 @@ def wave_number(omega: np.ndarray | float, depth_m: float, g: float = GRAVITY_M_
 
     Vectorised Newton iteration (``scipy.optimize.newton`` on arrays) on
     f(x) = x tanh(x) - omega^2 h / g in x = k h, started from Guo's explicit approximation
-    (Guo 2002, *Coastal Engineering* 47, 2002, eq. 17: x0 = y (1 - exp(-y^(5/2)))^(-2/5),
-    y = omega^2 h / g, within 0.75 % everywhere; written with expm1), which Newton takes to machine precision in
-    a few steps.  omega = 0 gives k = 0.
+    (Guo 2002, *Coastal Engineering* 47: x0 = y (1 - exp(-y^(5/4)))^(-2/5), y = omega^2 h / g,
+    within 0.8 % for every y), which Newton takes to machine precision in a few steps.
+    omega = 0 gives k = 0.
 
     Parameters
     ----------
@@ -58,7 +58,7 @@ def wave_number(omega: np.ndarray | float, depth_m: float, g: float = GRAVITY_M_
     if not np.any(pos):
         return out
     yp = y[pos]
-    x0 = yp * (-np.expm1(-yp**2.5)) ** -0.4      # expm1: no underflow to 0 for tiny y
+    x0 = yp * (-np.expm1(-yp**1.25)) ** -0.4     # (omega sqrt(h/g))^(5/2) = y^(5/4); expm1: no underflow
     x = newton(lambda x: x * np.tanh(x) - yp, x0,
                fprime=lambda x: np.tanh(x) + x / np.cosh(np.minimum(x, 350.0)) ** 2,
                tol=1e-15, rtol=4 * np.finfo(float).eps, maxiter=50)

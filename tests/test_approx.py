@@ -2,12 +2,22 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from odrc.approx import (_propagate_loop, average_index, closed_loop, exosystem_trajectory, propagate_held,
+from odrc.approx import (average_index, closed_loop, exosystem_trajectory, propagate_held,
                          successive_approximation, zoh_matrices)
 from odrc.errors import ConfigError
 from odrc.waves import exosystem_state
 
 from conftest import PAPER_FREQS
+
+
+def _propagate_loop(Phi, Gamma, z0, u):
+    """Independent reference of :func:`odrc.approx.propagate_held`: the plain per-step recursion."""
+    z = np.empty((u.shape[0] + 1, Phi.shape[0]))
+    z[0] = z0
+    Gu = u @ Gamma.T
+    for k in range(u.shape[0]):
+        z[k + 1] = Phi @ z[k] + Gu[k]
+    return z
 
 
 def test_propagation_is_exact_for_piecewise_constant_input():

@@ -299,3 +299,36 @@ def test_long_logs_are_drawn_from_their_envelope():
     short = {k: v[:FULL_DETAIL_ROWS] for k, v in log.items()}
     kept = envelope(iter([short]), FULL_DETAIL_ROWS)
     assert all(np.array_equal(kept[k], short[k]) for k in short)           # short logs: every row
+
+
+class _WarmingSource(_Source):
+    """A source with a firmware-like start-up: it steers the plant for a while before t = 0."""
+
+    def __init__(self, warmup_steps=600, stop_in_warmup=False):
+        super().__init__()
+        self.warmup_steps, self.stop_in_warmup = warmup_steps, stop_in_warmup
+
+    def warmup(self, plant, stop):
+        for _ in range(self.warmup_steps):
+            plant.step(-0.3)                  # turns the hull: the reset must undo it
+        if self.stop_in_warmup:
+            raise KeyboardInterrupt
+        return plant.time
+
+
+def test_a_start_up_phase_runs_before_t0_and_leaves_the_scenario_untouched(tmp_path):
+    plain = _loop(tmp_path / "plain", _Source(), duration_s=2.0)
+    warmed = _loop(tmp_path / "warmed", _WarmingSource(), duration_s=2.0)
+    assert warmed.status == "completed" and "startup_wall_s" in warmed.metrics
+    a, b = read_log(plain.log_path), read_log(warmed.log_path)
+    assert b["t"][0] == 0.0
+    for col in ("t", "psi", "v", "r", "x", "y", "rudder", "wave_d"):   # the same run, bit for bit
+        np.testing.assert_array_equal(a[col], b[col])
+    assert warmed.metrics["sim_s"] == plain.metrics["sim_s"] and warmed.metrics["J"] == plain.metrics["J"]
+
+
+def test_a_stop_during_start_up_ends_interrupted_with_no_scenario_time(tmp_path):
+    src = _WarmingSource(stop_in_warmup=True)
+    res = _loop(tmp_path, src, duration_s=2.0)
+    assert res.status == "interrupted" and src.finished[0] == "interrupted"
+    assert res.metrics["rows"] == 0 and res.metrics["sim_s"] == 0.0 and res.metrics["steps"] == 0

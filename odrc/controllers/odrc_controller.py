@@ -339,11 +339,6 @@ class OdrcController(HeadingFeedback):
             return 0.0
         return float(np.interp(t - self._plan_t, self._plan_grid, self._plan_gB, left=0.0, right=0.0))
 
-    @property
-    def stats(self) -> ReplanStats | None:
-        """Replan statistics for ``metrics.json``; None for the k = 1 law (nothing to count)."""
-        return None if self.compensation == "none" else self.plan_stats
-
     def metrics(self) -> dict[str, float]:
         """All replan statistics as ``metrics.json`` entries (empty for the k = 1 law)."""
         return {} if self.compensation == "none" else self.plan_stats.metrics()

@@ -125,8 +125,6 @@ class Hydrodynamics:
     S = _state_property(kernel.S, "integrated encounter projection S (m)")
     cn = _state_property(kernel.CN, "current north at t_k (m/s)")
     ce = _state_property(kernel.CE, "current east at t_k (m/s)")
-    sn = _state_property(kernel.SN, "slope of the current north over the step (m/s^2)")
-    se = _state_property(kernel.SE, "slope of the current east over the step (m/s^2)")
     d = _state_property(kernel.D, "wave disturbance at the last evaluation")
 
     def __init__(self, config: PlantConfig, model: mujoco.MjModel, data: mujoco.MjData,

@@ -163,12 +163,9 @@ class Plant:
         self._act = m.actuator("rudder_servo").id
         self._sensor = {m.sensor(i).name: slice(int(m.sensor_adr[i]), int(m.sensor_adr[i] + m.sensor_dim[i]))
                         for i in range(m.nsensor)}
-        self._current = Current(config.current)
         self._current_varies = config.current.varying
         self._hydro = self._make_hydro(config.callback)
-        self._hydro.cn, self._hydro.ce = self._current.velocity()
         self._limit = config.rudder_limit_rad
-        self._cmd = 0.0
         self._cm = None
         self._dirty = True
         self._reset_state()
@@ -190,8 +187,14 @@ class Plant:
         return Hydrodynamics(self.config, m, d, self._hull)
 
     def _reset_state(self) -> None:
-        c, m, d = self.config, self._model, self._data
-        mujoco.mj_resetData(m, d)
+        """The configured initial state: kernel state, current process, rudder and MjData."""
+        c, m, d, hy = self.config, self._model, self._data, self._hydro
+        for i, value in enumerate(kernel.initial_state(c.psi0_rad)):
+            hy.state[i] = value     # in place: the compiled callback holds the buffer's address
+        self._current = Current(c.current)
+        hy.cn, hy.ce = self._current.velocity()
+        self._cmd = 0.0
+        mujoco.mj_resetData(m, d)   # keeps every array where it is
         yaw = -c.psi0_rad  # MuJoCo yaw about +z (NWU)
         d.qpos[0:3] = (0.0, 0.0, -c.start_depth_m)
         d.qpos[3:7] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
@@ -295,13 +298,7 @@ class Plant:
         firmware's start-up phase runs on the plant, then the scenario starts at t = 0).
         """
         self._check_active()
-        hy = self._hydro
-        for i, value in enumerate(kernel.initial_state(self.config.psi0_rad)):
-            hy.state[i] = value     # in place: the compiled callback holds the buffer's address
-        self._current = Current(self.config.current)
-        hy.cn, hy.ce = self._current.velocity()
-        self._cmd = 0.0
-        self._reset_state()         # mj_resetData keeps every array where it is
+        self._reset_state()
         mujoco.mj_forward(self._model, self._data)
         self._dirty = False
 

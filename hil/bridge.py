@@ -26,8 +26,14 @@ Lockstep modes (an *answer* to step k is a valid HIL_ACTUATOR_CONTROLS whose
   HIL_SENSOR (our autopilot; PX4 multicopter/UUV allocation runs at the gyro rate).
 * ``bounded``: wait at most ``min(bounded_wait_s, max(0.5 ms, 5 x the mean answer latency))``,
   then hold the last command.  For PX4's Rover-Ackermann, whose controller runs at 100 Hz and
-  so answers only about every 2.5th 250 Hz step (``bounded_misses`` counts the steps without
-  an answer; they are normal there).
+  so answers only about every 2.5th 250 Hz step.  Once a few answers have come, a step earlier
+  than the answer period (the shortest usual interval between answers, ``answer_period_us``)
+  after the last answer is not waited on at all
+  (``steps_not_waited``); ``steps_without_answer`` counts the waits that ended without one
+  (normal there).  A fault is a gap: no answer for ``answer_gap_s`` of simulated time while
+  the peer is answering (``answer_gaps``, once per gap).  In bounded mode a peer that answered
+  but has been silent for ``failsafe_timeout_s`` (PX4 after a disarm: it sends HIL_ACTUATOR_CONTROLS only
+  while armed) is not waited for, and its ``armed`` column reads 0.
 * ``off``: never wait; the simulation runs at ``speed_factor`` x real time and uses whatever
   command has arrived.
 
@@ -47,6 +53,7 @@ from __future__ import annotations
 
 import math
 import select
+from collections import deque
 import socket
 import sys
 import time
@@ -98,6 +105,12 @@ class BridgeConfig:
     system_id, component_id : our MAVLink address (Gazebo-classic uses 1/200).
     spin_s : poll the socket without blocking this long before sleeping in a lockstep wait
         (:class:`hil.link.MavlinkLink`); 0 = never.
+    baro : "height" (the barometer reads the ISA air pressure of altitude -depth, so a
+        firmware's baro altitude is the hull's height) or "water" (hydrostatic pressure);
+        :mod:`hil.sensors`.
+    answer_gap_s : simulated time without an answer, while answers are flowing, that counts
+        as one ``answer_gaps`` fault (PX4's rover answers every ~10 ms: steps without an
+        answer are normal; a gap of several periods is not).
     """
 
     host: str = "127.0.0.1"
@@ -124,6 +137,8 @@ class BridgeConfig:
     system_id: int = 1
     component_id: int = 200
     spin_s: float = 0.0
+    baro: str = "height"
+    answer_gap_s: float = 0.05
 
     def __post_init__(self) -> None:
         if self.lockstep not in LOCKSTEP_MODES:
@@ -138,6 +153,9 @@ class BridgeConfig:
         for k in ("strict_timeout_s", "bounded_wait_s", "failsafe_timeout_s"):
             check_range(k, getattr(self, k), 0.0, 3600.0, low_open=True)
         check_range("first_actuator_wait_s", self.first_actuator_wait_s, 0.0, 3600.0)
+        check_range("answer_gap_s", self.answer_gap_s, 0.0, 3600.0, low_open=True)
+        if self.baro not in ("height", "water"):
+            raise ConfigError(f"baro = {self.baro!r}: expected height or water")
         if not (self.speed_factor > 0):
             raise ConfigError(f"speed_factor = {self.speed_factor!r}: expected a number > 0 (inf = unpaced)")
         if self.log_period_s is not None:
@@ -154,7 +172,7 @@ class FaultCounters:
     unsupported_commands: int = 0
     stale_actuators: int = 0
     lockstep_timeouts: int = 0
-    bounded_misses: int = 0
+    answer_gaps: int = 0
     connections: int = 0
     disconnects: int = 0
     peers_replaced: int = 0
@@ -225,6 +243,15 @@ class HilBridge:
         # per-peer state
         self._first_actuator = False
         self._streams: dict[int, int] = dict(P.STREAM_DEFAULTS)
+        self._stream_us: dict[int, int] = {}     # asked-for intervals (us) of streams not sent every step
+        self.bounded_misses = 0                  # steps without an answer within the bound (normal for PX4's rover)
+        self.steps_not_waited = 0                # steps on which no answer was due, so none was waited for
+        self._period_us: int | None = None       # the peer's answer period (_note_interval)
+        self._intervals: deque = deque()
+        self._answers: deque = deque()           # time_usec of the last answers
+        self._timer_us: int | None = None
+        self._last_answer_us: int | None = None
+        self._in_gap = False
         self._latency = 0.0
         self._named: dict[str, float] = {}
         self.peer_heartbeat: dict[str, int] | None = None
@@ -286,6 +313,12 @@ class HilBridge:
         self.faults.connections += 1
         self._first_actuator = False
         self._streams = dict(P.STREAM_DEFAULTS)
+        self._stream_us = {}
+        self._period_us = self._last_answer_us = None
+        self._intervals = deque()
+        self._answers = deque()
+        self._timer_us = None
+        self._in_gap = False
         self._named = {}
         self._latency = 0.0
         self._say(f"simulator client connected from {addr[0]}:{addr[1]}")
@@ -327,6 +360,14 @@ class HilBridge:
                 return False
             self._first_actuator = True
             self.peer_lockstep_flag = cmd.lockstep
+            if cmd.lockstep and (self.cmd is None or cmd.time_usec > self.cmd.time_usec):
+                if self._last_answer_us is not None:
+                    self._note_interval(cmd.time_usec - self._last_answer_us)
+                self._last_answer_us = cmd.time_usec
+                self._answers.append(cmd.time_usec)
+                if len(self._answers) > 16:
+                    self._answers.popleft()
+                self._in_gap = False
             self.cmd, self._cmd_t = cmd, t_sim
             if not cmd.lockstep or cmd.time_usec >= t_usec:
                 return True
@@ -358,12 +399,14 @@ class HilBridge:
         if msg.command == m2.MAV_CMD_SET_MESSAGE_INTERVAL:
             mid, interval = int(msg.param1), float(msg.param2)
             if mid in self._streams and math.isfinite(interval):
+                self._stream_us.pop(mid, None)
                 if interval < 0:
                     self._streams[mid] = 0
-                elif interval == 0:
-                    self._streams[mid] = 1
+                elif interval <= self._dt_us:
+                    self._streams[mid] = 1                # 0 = the default rate: every step
                 else:
-                    self._streams[mid] = max(1, int(round(interval / self._dt_us)))
+                    self._streams[mid] = -1               # by time: the first step at or after each interval
+                    self._stream_us[mid] = int(round(interval))
                 result = m2.MAV_RESULT_ACCEPTED
             else:
                 result = m2.MAV_RESULT_DENIED
@@ -391,9 +434,75 @@ class HilBridge:
             answered |= self._handle(m, t_sim, t_usec)
         return answered
 
+    def _note_interval(self, gap_us: int) -> None:
+        """The answer period: the shortest interval between answers that makes up at least 10 %
+        of the last 64 (PX4's 100 Hz rover on 4 ms steps: 8 and 12 ms alternate, a rare 4 ms)."""
+        if gap_us <= 0:
+            return
+        win = self._intervals
+        win.append(gap_us)
+        if len(win) > 64:
+            win.popleft()
+        if len(win) < 8:
+            self._period_us = None
+            return
+        counts: dict[int, int] = {}
+        for g in win:
+            counts[g] = counts.get(g, 0) + 1
+        self._period_us = min(g for g, c in counts.items() if c >= 0.1 * len(win))
+        # the peer's own period (PX4: a 10 ms timer), from the mean interval, to 0.5 ms
+        self._timer_us = int(round(sum(win) / len(win) / 500.0)) * 500
+
+    def _peer_silent(self, t_sim: float) -> bool:
+        """The peer sent actuators, but none for ``failsafe_timeout_s``: disarmed (PX4 sends
+        HIL_ACTUATOR_CONTROLS only while armed) or hung; waiting for it would only slow the run."""
+        return (self.cfg.lockstep == "bounded" and self.cmd is not None
+                and t_sim - self._cmd_t > self.cfg.failsafe_timeout_s + 1e-9)
+
+    def _answer_due(self, t_usec: int) -> bool:
+        """Whether an answer can come for the sensor at ``t_usec``: not before the shortest
+        interval between two of the peer's answers has passed since the last one (minus one
+        physics step), so the steps between PX4's 100 Hz answers are not waited on."""
+        if self.cfg.lockstep != "bounded" or self._period_us is None or self._last_answer_us is None:
+            return True
+        return t_usec >= self.next_answer_after_us()
+
+    def next_answer_after_us(self) -> int:
+        """The earliest sensor time an answer can come for.
+
+        A peer whose controller runs on its own timer of period P (PX4's rover: 10 ms) answers
+        the first sensor at or after each tick, so each answer a_i bounds its tick to
+        (a_i - dt, a_i]; the next tick is after max_i(a_i - dt + n_i P), n_i = the ticks from
+        answer i to the next one.  Used while the last 16 answers are each one period apart
+        (within a step); otherwise the last answer plus the usual shortest interval."""
+        dt, last = self._dt_us, self._last_answer_us
+        P_ = self._timer_us
+        ans = self._answers
+        if P_ and len(ans) >= 8:
+            prev = None
+            regular = True
+            for a in ans:
+                if prev is not None and abs(a - prev - P_) >= dt:
+                    regular = False
+                    break
+                prev = a
+            if regular:
+                n = len(ans)
+                return max(a - dt + 1 + (n - i) * P_ for i, a in enumerate(ans))
+        return last + self._period_us - dt // 2
+
     def _await_answer(self, t_sim: float, t_usec: int, pacer: Pacer) -> None:
         cfg = self.cfg
-        if self.link is not None and self._first_actuator and cfg.lockstep != "off":
+        if (self.link is not None and self._last_answer_us is not None and not self._in_gap
+                and t_usec - self._last_answer_us > cfg.answer_gap_s * 1e6 and not self._peer_silent(t_sim)):
+            self._in_gap = True
+            self.faults.answer_gaps += 1
+        if (self.link is not None and self._first_actuator and cfg.lockstep != "off"
+                and not self._peer_silent(t_sim)):
+            if not self._answer_due(t_usec):
+                self.steps_not_waited += 1
+                self._receive(0.0, t_sim, t_usec)
+                return
             pacer.reset()
             start = time.monotonic()
             if cfg.lockstep == "strict":
@@ -412,7 +521,7 @@ class HilBridge:
                     if cfg.lockstep == "strict":
                         self.faults.lockstep_timeouts += 1
                     else:
-                        self.faults.bounded_misses += 1
+                        self.bounded_misses += 1
                     break
             self.lockstep_wall_s += time.monotonic() - start
             return
@@ -456,16 +565,29 @@ class HilBridge:
         self._last_rudder = sign * cmd.steering * limit_rad
         return self._last_rudder
 
+    def due_streams(self, k: int, t_usec: int) -> list[int]:
+        """The ground-truth streams due at step ``k`` (``time_usec`` ``t_usec``): every n-th step,
+        or, for an interval asked for in microseconds, the first step at or after each multiple."""
+        due = []
+        for mid, every in self._streams.items():
+            if every < 0:
+                iv = self._stream_us[mid]
+                t = t_usec - P.TIME_OFFSET_US
+                if k == 0 or t // iv > (t - self._dt_us) // iv:
+                    due.append(mid)
+            elif every and k % every == 0:
+                due.append(mid)
+        return due
+
     def step_messages(self, sample, t_usec: int, k: int, meas) -> list:
         """The messages of step ``k`` (step 2 of the module docstring)."""
         mav = self.link.mav
         out = []
-        for mid, every in self._streams.items():
-            if every and k % every == 0:
-                if mid == P.MSG_HIL_STATE_QUATERNION:
-                    out.append(P.hil_state_quaternion(mav, t_usec, sample))
-                elif mid == P.MSG_DEBUG_FLOAT_ARRAY:
-                    out.append(P.odrc_truth(mav, t_usec, meas))
+        for mid in self.due_streams(k, t_usec):
+            if mid == P.MSG_HIL_STATE_QUATERNION:
+                out.append(P.hil_state_quaternion(mav, t_usec, sample))
+            elif mid == P.MSG_DEBUG_FLOAT_ARRAY:
+                out.append(P.odrc_truth(mav, t_usec, meas))
         if sample.gps is not None:
             out.append(P.hil_gps(mav, t_usec, sample))
         out.append(P.hil_sensor(mav, t_usec, sample))
@@ -482,7 +604,7 @@ class HilBridge:
         self._reference = setup.reference
         cfg, seed = self.cfg, setup.seeds["sensors"]
         self.sensors = SensorSuite(pcfg.physics_dt_s, noise=cfg.noise, rates=cfg.rates, mag_field=cfg.mag_field,
-                                   origin=cfg.origin, seed=0 if seed is None else seed)
+                                   origin=cfg.origin, seed=0 if seed is None else seed, baro=cfg.baro)
         log_period = cfg.log_period_s or setup.control_dt_s
         self.open()
         return Cadence(plant.dt, 1, max(1, int(round(log_period / pcfg.physics_dt_s))))
@@ -522,7 +644,7 @@ class HilBridge:
             "psi_i_ctrl": self._named.get("psi_i", float("nan")),
             "steering": cmd.steering if cmd else 0.0,
             "throttle": cmd.throttle if cmd else 0.0,
-            "armed": float(bool(cmd and cmd.armed)),
+            "armed": float(bool(cmd and cmd.armed and not self._peer_silent(meas.t))),
             "failsafe": float(self.in_failsafe),
             "peer_connected": float(self.link is not None),
             "time_usec": float(self._t_usec),
@@ -555,6 +677,10 @@ class HilBridge:
         faults["unexpected_types"] = dict(f.unexpected_types)
         wall = self.lockstep_wall_s
         return {"faults": faults, "link": self.stats.as_dict(), "round_trips": self.round_trips,
+                "steps_without_answer": self.bounded_misses, "steps_not_waited": self.steps_not_waited,
+                "answer_period_us": self._period_us,
+                "stream_intervals_us": {str(mid): (self._stream_us[mid] if every < 0 else every * self._dt_us)
+                                        for mid, every in self._streams.items()},
                 "round_trips_per_s_waiting": self.round_trips / wall if wall > 0 else None,
                 "peer_heartbeat": self.peer_heartbeat, "peer_lockstep_flag": self.peer_lockstep_flag,
                 "tlog_packets": self.tlog.packets if self.tlog else 0}

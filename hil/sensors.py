@@ -11,7 +11,8 @@ quantity    unit      model
 gyro        rad/s     omega_FRD + b_g + n_g
 accel       m/s^2     specific force f_FRD (about -9.81 on z at rest) + b_a + n_a
 mag         gauss     R_nb^T B_NED + b_m + n_m, B_NED from :data:`EARTH_FIELD`
-abs_press.  hPa       p_atm + rho g depth (hydrostatics) + n_p
+abs_press.  hPa       "height" (default): ISA air pressure at altitude -depth + n_p;
+                      "water": p_atm + rho g depth (hydrostatics) + n_p
 temperature degC      :data:`WATER`.temperature_c
 GPS pos.    degE7, mm flat-earth offset of the NED position from :class:`GeoOrigin` + n_pos
 GPS vel.    cm/s NED  V_NED + n_vel (over ground)
@@ -23,6 +24,15 @@ a run is repeatable from its seed.  Rates: the IMU every physics step, the magne
 barometer and GPS at 100, 50 and 5 Hz by default (those of PX4-SITL_gazebo-classic), each
 on the first step at or after each multiple of its period (:func:`due_steps`) and flagged in
 ``fields_updated`` only on the steps it updated.
+
+Barometer.  A firmware's barometer converts pressure to altitude with the standard
+atmosphere: the true water pressure at 5 m (1516 hPa) reads as about -3.5 km, and 1 m of
+depth as ~840 m (PX4, measured).  ``baro = "height"`` (the default) sends the pressure the
+ISA atmosphere has at altitude -depth (:func:`isa_pressure_hpa`), so the firmware's baro
+altitude is exactly the hull's height (-depth, m; the noise ``baro_std`` is in hPa, and
+1 hPa is about 8.3 m of height near sea level), a depth sensor in the units a firmware
+expects; ``pressure_alt`` carries -depth.  ``"water"`` keeps the physical
+hydrostatic pressure (for a peer that reads depth from pressure, like a real AUV).
 
 Magnetic field model.  :data:`EARTH_FIELD` is the World Magnetic Model WMM2025 (NOAA NCEI /
 BGS, main field, coefficients ``WMM_2025.COF``) evaluated at the default origin, 36.80 N,
@@ -108,6 +118,25 @@ WATER = Water()
 def pressure_hpa(depth_m: float, water: Water = WATER) -> float:
     """Absolute pressure (hPa) at ``depth_m`` below the surface: p_atm + rho g depth / 100."""
     return water.p_atm_hpa + water.rho_kg_m3 * water.g_m_s2 * float(depth_m) / 100.0
+
+
+#: Barometer models of :class:`SensorSuite` (module docstring).
+BARO_MODELS = ("height", "water")
+#: ISA troposphere, as PX4 converts pressure to altitude (``vehicle_air_data``).
+ISA_P0_HPA = 1013.25
+ISA_T0_K = 288.15
+ISA_LAPSE_K_M = 0.0065
+ISA_EXPONENT = 5.25588
+
+
+def isa_pressure_hpa(height_m: float) -> float:
+    """Air pressure (hPa) of the ISA standard atmosphere at ``height_m`` above sea level."""
+    return ISA_P0_HPA * (1.0 - ISA_LAPSE_K_M * float(height_m) / ISA_T0_K) ** ISA_EXPONENT
+
+
+def isa_height_m(p_hpa: float) -> float:
+    """Inverse of :func:`isa_pressure_hpa` (m): what PX4 reads as the baro altitude."""
+    return ISA_T0_K / ISA_LAPSE_K_M * (1.0 - (float(p_hpa) / ISA_P0_HPA) ** (1.0 / ISA_EXPONENT))
 
 
 def depth_from_pressure_m(p_hpa: float, water: Water = WATER) -> float:
@@ -244,7 +273,10 @@ class SensorSuite:
 
     def __init__(self, physics_dt_s: float, *, noise: SensorNoise | None = None, rates: SensorRates | None = None,
                  mag_field: MagneticField = EARTH_FIELD, origin: GeoOrigin | None = None, water: Water = WATER,
-                 seed: int | None = 0) -> None:
+                 seed: int | None = 0, baro: str = "height") -> None:
+        if baro not in BARO_MODELS:
+            raise ConfigError(f"baro = {baro!r}: expected one of {', '.join(BARO_MODELS)}")
+        self.baro = baro
         self.dt = float(physics_dt_s)
         self.noise = SensorNoise() if noise is None else noise
         self.rates = SensorRates() if rates is None else rates
@@ -263,7 +295,7 @@ class SensorSuite:
         self._block: list = []
         self._row = _BLOCK
         self._mag = (0.0, 0.0, 0.0)
-        self._baro = (pressure_hpa(0.0, water), 0.0)
+        self._baro = (pressure_hpa(0.0, water) if baro == "water" else ISA_P0_HPA, 0.0)
 
     def _noise_row(self) -> list:
         if self._noiseless:
@@ -292,8 +324,12 @@ class SensorSuite:
             fields |= MAG_BITS
         if due_steps(step, self.dt, self.baro_period):
             depth = -float(meas.pos[2])
-            p = pressure_hpa(depth, self.water) + w[9]
-            self._baro = (p, -depth_from_pressure_m(p, self.water))
+            if self.baro == "water":
+                p = pressure_hpa(depth, self.water) + w[9]
+                self._baro = (p, -depth_from_pressure_m(p, self.water))
+            else:
+                p = isa_pressure_hpa(-depth) + w[9]
+                self._baro = (p, isa_height_m(p))
             fields |= BARO_BITS
         gps = None
         if due_steps(step, self.dt, self.gps_period):

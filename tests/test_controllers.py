@@ -523,7 +523,7 @@ def test_registry_flags_are_consistent():
     assert set(AUTOPILOT_NAMES) | set(names(in_suite=True)) <= set(CLOSED_LOOP_NAMES)
     assert set(CLOSED_LOOP_NAMES) | set(MANOEUVRE_NAMES) == set(IN_PROCESS_NAMES)
     peers = [REGISTRY[n] for n in CONTROLLER_NAMES if n not in IN_PROCESS_NAMES]
-    assert [p.name for p in peers] == ["mavlink", "ardupilot"]
+    assert [p.name for p in peers] == ["mavlink", "ardupilot", "px4"]
     assert all(p.kind == CLOSED_LOOP and not p.options and not p.needs_design for p in peers)
 
 

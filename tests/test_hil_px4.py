@@ -54,7 +54,9 @@ def test_protocol_as_px4_sees_it(px4_run):
     t = np.array(log.sensor_time_usec)
     assert t[0] == TIME_OFFSET_US and np.all(np.diff(t) == 4000)       # strictly increasing lockstep clock
     assert len(t) == 10001                                              # 40 s / 4 ms + the final step
-    assert log.state_quaternions >= len(t) - 1                          # ground truth every step
+    # ground truth at the 5000 us PX4 asks for (SET_MESSAGE_INTERVAL): 4 of 5 steps at 250 Hz
+    assert log.state_quaternions == 8001
+    assert m["stream_intervals_us"][str(115)] == 5000
     assert 195 <= log.gps <= 202                                        # 5 Hz
     assert (511, 0) in log.acks                                         # SET_MESSAGE_INTERVAL accepted
     # PX4's rover runs at 100 Hz: about 2.5 sensor messages per actuator message
@@ -64,7 +66,9 @@ def test_protocol_as_px4_sees_it(px4_run):
     f = m["faults"]
     assert f["connections"] == 1 and f["disconnects"] == 0 and f["lockstep_timeouts"] == 0
     assert f["nonfinite_actuator"] == f["out_of_range_actuator"] == f["failsafe_entries"] == 0
-    assert f["bounded_misses"] > 0                                      # the steps PX4 does not answer
+    # the steps PX4 does not answer are normal, not faults: most are not even waited on
+    assert "bounded_misses" not in f and f["answer_gaps"] == 0
+    assert m["answer_period_us"] == 8000 and m["steps_not_waited"] > 3500      # one step per answer
     # rudder neutral while disarmed, then the steering sign: positive steering -> heading up
     armed_t = (log.armed_at_usec - TIME_OFFSET_US) * 1e-6
     assert np.all(csv["rudder_cmd"][csv["t"] < armed_t - 0.05] == 0.0)

@@ -11,7 +11,7 @@ from hil import frames, protocol as P
 from hil.estimator import HeadingSwayEstimator
 from hil.link import TlogWriter, is_loopback, load_signing_key, parse_endpoint
 from hil.sensors import (BARO_BITS, EARTH_FIELD, MAG_BITS, MJCF_FIELD, SensorNoise, SensorSuite, due_steps,
-                         mag_body_frd, pressure_hpa)
+                         isa_height_m, isa_pressure_hpa, mag_body_frd, pressure_hpa)
 from odrc.errors import ConfigError
 
 RNG = np.random.default_rng(3)
@@ -104,7 +104,24 @@ def test_imu_and_truth_against_the_plant_state(turning_plant):
         tr = s.truth
         assert frames.quat_to_euler(tr["q"])[2] == pytest.approx(m.psi, abs=1e-12)
         np.testing.assert_allclose(tr["pos"], [m.x, m.y, m.z], atol=1e-12)
-        assert s.abs_pressure_hpa == pytest.approx(pressure_hpa(m.z))
+        # the barometer reads the ISA air pressure of altitude -depth: a firmware's baro altitude
+        # is the hull's height, 1 m of depth reads as 1 m (not ~840 m of water pressure)
+        assert isa_height_m(s.abs_pressure_hpa) == pytest.approx(-m.z, abs=1e-6)
+        assert s.pressure_alt_m == pytest.approx(-m.z, abs=1e-6)
+    water = SensorSuite(cfg.physics_dt_s, noise=SensorNoise.none(), baro="water")
+    assert water.sample(meas[0], 0).abs_pressure_hpa == pytest.approx(pressure_hpa(meas[0].z))
+
+
+def test_baro_height_model_and_bad_input():
+    assert isa_pressure_hpa(0.0) == pytest.approx(1013.25)
+    assert isa_pressure_hpa(-5.0) == pytest.approx(1013.85, abs=0.01)     # 5 m deep: 0.6 hPa above p0
+    for h in (-50.0, -6.0, -5.0, 0.0, 100.0):
+        assert isa_height_m(isa_pressure_hpa(h)) == pytest.approx(h, abs=1e-6)
+    # a metre of depth moves the reading by a metre, against hundreds for raw water pressure
+    assert isa_height_m(isa_pressure_hpa(-6.0)) - isa_height_m(isa_pressure_hpa(-5.0)) == pytest.approx(-1.0)
+    assert isa_height_m(pressure_hpa(6.0)) - isa_height_m(pressure_hpa(5.0)) < -500.0     # ~ -590 m
+    with pytest.raises(ConfigError, match="baro"):
+        SensorSuite(0.004, baro="air")
 
 
 def test_pressure_and_field_model():

@@ -180,6 +180,7 @@ REGISTRY: dict[str, ControllerSpec] = {spec.name: spec for spec in (
     # MAVLINK_PILOT: our autopilot; ARDUPILOT_PILOT: ArduPilot Rover SITL firmware).
     ControllerSpec("mavlink", CLOSED_LOOP),
     ControllerSpec("ardupilot", CLOSED_LOOP),
+    ControllerSpec("px4", CLOSED_LOOP),
 )}
 
 

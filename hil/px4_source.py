@@ -1,0 +1,463 @@
+"""PX4 SITL as the run loop's rudder source: firmware + the HIL bridge + an offboard client.
+
+``odrc run --controller px4``.  A :class:`hil.bridge.HilBridge` (PX4's simulator protocol on
+TCP 127.0.0.1:4560+N) whose ``prepare`` also finds the build and claims an instance N,
+whose ``start`` starts ``bin/px4`` (:class:`hil.px4_firmware.Px4Sitl`, the project's
+airframe) and waits for its connection, and whose ``warmup`` runs PX4's start-up in lockstep
+before the scenario's t = 0 (the run loop then resets the plant; PX4's clock and position
+stay continuous: the step number and a horizontal position offset carry on).
+
+Heading.  PX4's Ackermann rover stack (v1.16) supports Offboard with a *position* or a
+*velocity* set-point (``AckermannOffboardMode``: velocity -> speed = |v_NE| and yaw
+set-point = atan2(v_E, v_N), followed by its yaw -> yaw-rate -> steering cascade); it has no
+attitude set-point input over MAVLink and its missions steer along lines, not to headings.
+So :class:`Px4Offboard` streams ``SET_POSITION_TARGET_LOCAL_NED`` with velocity only:
+``U (cos psi_ref, sin psi_ref)``, U = the hull's surge speed, every ``setpoint_period_s`` of
+simulated time (PX4 drops Offboard after ``COM_OF_LOSS_T`` = 1 s without one), sets
+Offboard (``MAV_CMD_DO_SET_MODE``, main mode 6) and arms (``MAV_CMD_COMPONENT_ARM_DISARM``).
+
+Throttle.  PX4's speed loop turns that speed set-point into throttle (controls[1]); the
+plant's surge is a speed hold at the model's speed (its matrices are linearised there), so
+the throttle is logged (``throttle``) but not applied: PX4 is asked for the speed the hull
+has, and its speed loop sees what it asks for.
+
+Lockstep while PX4 is silent.  PX4 sends HIL_ACTUATOR_CONTROLS only while armed.  Before
+that, the bridge would free-wheel at real time; here each step waits (wall bound
+``window_wait_s``) until PX4's own clock, read from the ``time_boot_ms`` of its GCS
+telemetry (lockstep time), is within ``window_s`` of the step: PX4 never falls behind, and
+the start-up runs as fast as PX4 computes it.
+"""
+
+from __future__ import annotations
+
+import math
+import select
+import socket
+import sys
+import time
+from pathlib import Path
+from typing import Any, TextIO
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from odrc.errors import ConfigError, check_range
+
+from .bridge import BridgeConfig, HilBridge
+from .link import LinkClosed, LinkStats, MavParser, new_mavlink
+from .px4_firmware import GCS_PORT_BASE, SIM_PORT_BASE, Px4Sitl, claim_instance, find_px4
+from .sensors import SensorNoise
+
+#: PX4 main mode numbers (px4_custom_mode.h): custom_mode = main << 16 | sub << 24.
+PX4_MAIN_OFFBOARD = 6
+#: SET_POSITION_TARGET_LOCAL_NED type_mask: use vx, vy, vz only.
+VELOCITY_ONLY_MASK = (1 | 2 | 4) | (64 | 128 | 256) | 1024 | 2048
+
+EXTRA_COLUMNS_PX4 = ("px4_armed", "px4_offboard", "px4_yaw", "px4_time_s")
+
+
+class Px4Offboard:
+    """The GCS side of PX4: heartbeats, arming, Offboard, velocity set-points (module docstring).
+
+    Talks MAVLink 2 over UDP from 127.0.0.1 (a free port) to PX4's GCS link on
+    127.0.0.1:18570+N; PX4 answers to the address it last heard from.
+    """
+
+    def __init__(self, instance: int, speed_m_s: float, *, setpoint_period_s: float = 0.05,
+                 retry_s: float = 1.0, stream: TextIO | None = None) -> None:
+        check_range("setpoint_period_s", setpoint_period_s, 0.0, 0.5, low_open=True)
+        self.target = ("127.0.0.1", GCS_PORT_BASE + instance)
+        self.target_system = instance + 1                  # rcS: MAV_SYS_ID = instance + 1
+        self.speed = float(speed_m_s)
+        self.setpoint_period_s, self.retry_s = setpoint_period_s, retry_s
+        self.stream = stream if stream is not None else sys.stderr
+        self.stats = LinkStats()
+        self.mav = new_mavlink(255, 190)
+        self.parser = MavParser(self.mav, self.stats)
+        self.sock: socket.socket | None = None
+        self.heading_rad = 0.0
+        self.armed = False
+        self.main_mode: int | None = None
+        self.heartbeats = 0
+        self.px4_time_us: int | None = None               # PX4's lockstep clock, from time_boot_ms
+        self.yaw: float | None = None
+        self.statustext: list[tuple[float, str]] = []
+        self.acks: list[tuple[int, int]] = []
+        self.milestones: dict[str, float] = {}
+        self.setpoints_sent = 0
+        self.commands_sent = {"arm": 0, "offboard": 0}
+        self.max_setpoint_gap_s = 0.0
+        self.disarms = 0
+        self._last_sp: float | None = None
+        self._next = {"heartbeat": -math.inf, "setpoint": -math.inf, "arm": 0.0, "mode": 0.0}
+        self._wall_hb = 0.0
+
+    @property
+    def offboard(self) -> bool:
+        return self.main_mode == PX4_MAIN_OFFBOARD
+
+    @property
+    def steering(self) -> bool:
+        return self.armed and self.offboard
+
+    def open(self) -> None:
+        if self.sock is None:
+            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            s.bind(("127.0.0.1", 0))
+            s.setblocking(False)
+            self.sock = s
+
+    def close(self) -> None:
+        if self.sock is not None:
+            self.sock.close()
+            self.sock = None
+
+    def _send(self, msg) -> None:
+        try:
+            self.sock.sendto(msg.pack(self.mav), self.target)
+        except OSError:
+            pass                                           # PX4 not listening yet / gone: retried
+
+    def set_heading(self, psi_rad: float) -> None:
+        self.heading_rad = float(psi_rad)
+
+    def poll(self, t_sim: float, timeout_s: float = 0.0) -> None:
+        """Read everything PX4 sent (waiting at most ``timeout_s`` for the first datagram)."""
+        if self.sock is None:
+            return
+        if timeout_s > 0:
+            r, _, _ = select.select([self.sock], [], [], timeout_s)
+            if not r:
+                return
+        while True:
+            try:
+                data = self.sock.recv(65536)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:                                # ICMP port unreachable: PX4 not up yet
+                return
+            for m in self.parser.feed(data):
+                self._handle(m, t_sim)
+
+    def _handle(self, m, t_sim: float) -> None:
+        if m.get_srcSystem() != self.target_system:
+            return
+        t = m.get_type()
+        tb = getattr(m, "time_boot_ms", None)
+        if tb is not None and tb > 0:
+            us = int(tb) * 1000
+            if self.px4_time_us is None or us > self.px4_time_us:
+                self.px4_time_us = us
+        if t == "HEARTBEAT" and m.get_srcComponent() == 1:
+            self.heartbeats += 1
+            armed = bool(m.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
+            if self.armed and not armed:
+                self.disarms += 1
+                self._say(f"PX4 disarmed at t = {t_sim:.2f} s")
+            self.armed = armed
+            self.main_mode = (int(m.custom_mode) >> 16) & 0xFF
+            if armed:
+                self.milestones.setdefault("armed_s", t_sim)
+            if self.offboard:
+                self.milestones.setdefault("offboard_s", t_sim)
+        elif t == "ATTITUDE":
+            self.yaw = float(m.yaw)
+        elif t == "STATUSTEXT":
+            text = m.text if isinstance(m.text, str) else m.text.decode("ascii", "replace")
+            text = text.rstrip("\x00")
+            if not self.statustext or self.statustext[-1][1] != text:
+                self.statustext.append((t_sim, text))
+                del self.statustext[:-50]
+        elif t == "COMMAND_ACK":
+            self.acks.append((int(m.command), int(m.result)))
+            del self.acks[:-50]
+
+    def update(self, t_sim: float) -> None:
+        """Poll, then send what is due at simulated time ``t_sim`` (never blocks)."""
+        self.poll(t_sim)
+        nxt = self._next
+        now = time.monotonic()
+        if t_sim >= nxt["heartbeat"] or (self.heartbeats == 0 and now - self._wall_hb > 0.2):
+            nxt["heartbeat"] = t_sim + 1.0
+            self._wall_hb = now
+            self._send(self.mav.heartbeat_encode(mavlink2.MAV_TYPE_GCS, mavlink2.MAV_AUTOPILOT_INVALID, 0, 0,
+                                                 mavlink2.MAV_STATE_ACTIVE))
+        if t_sim >= nxt["setpoint"]:
+            nxt["setpoint"] = t_sim + self.setpoint_period_s
+            if self._last_sp is not None:
+                self.max_setpoint_gap_s = max(self.max_setpoint_gap_s, t_sim - self._last_sp)
+            self._last_sp = t_sim
+            psi = self.heading_rad
+            self._send(self.mav.set_position_target_local_ned_encode(
+                int(max(0.0, t_sim) * 1000) & 0xFFFFFFFF, self.target_system, 1, mavlink2.MAV_FRAME_LOCAL_NED,
+                VELOCITY_ONLY_MASK, 0.0, 0.0, 0.0, self.speed * math.cos(psi), self.speed * math.sin(psi), 0.0,
+                0.0, 0.0, 0.0, 0.0, 0.0))
+            self.setpoints_sent += 1
+        if self.heartbeats == 0 or self.setpoints_sent < 10:
+            return
+        if not self.offboard and t_sim >= nxt["mode"]:
+            nxt["mode"] = t_sim + self.retry_s
+            self.commands_sent["offboard"] += 1
+            self._send(self.mav.command_long_encode(self.target_system, 1, mavlink2.MAV_CMD_DO_SET_MODE, 0,
+                                                    mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, PX4_MAIN_OFFBOARD,
+                                                    0, 0, 0, 0, 0))
+        if self.offboard and not self.armed and t_sim >= nxt["arm"] and self.disarms == 0:
+            nxt["arm"] = t_sim + self.retry_s
+            self.commands_sent["arm"] += 1
+            self._send(self.mav.command_long_encode(self.target_system, 1, mavlink2.MAV_CMD_COMPONENT_ARM_DISARM,
+                                                    0, 1, 0, 0, 0, 0, 0, 0))
+
+    def _say(self, text: str) -> None:
+        print(f"odrc px4: {text}", file=self.stream, flush=True)
+
+    def summary(self) -> dict:
+        return {"armed": self.armed, "main_mode": self.main_mode, "heartbeats": self.heartbeats,
+                "milestones": dict(self.milestones), "setpoints_sent": self.setpoints_sent,
+                "max_setpoint_gap_s": self.max_setpoint_gap_s, "commands_sent": dict(self.commands_sent),
+                "disarms": self.disarms, "acks": [list(a) for a in self.acks[-10:]],
+                "statustext": [[round(t, 3), s] for t, s in self.statustext[-10:]],
+                "link": self.stats.as_dict()}
+
+
+class _Shifted:
+    """A measurement with its horizontal position moved by (dn, de) NED (the raw NWU ``pos``)."""
+
+    __slots__ = ("_m", "pos")
+
+    def __init__(self, meas, dn: float, de: float) -> None:
+        import numpy as np
+
+        self._m = meas
+        p = meas.pos
+        self.pos = np.array([p[0] + dn, p[1] - de, p[2]])
+
+    def __getattr__(self, name):
+        return getattr(self._m, name)
+
+
+class Px4Source(HilBridge):
+    """PX4 SITL as a rudder source (module docstring).
+
+    Parameters
+    ----------
+    firmware : PX4 build folder, or None for ``$ODRC_PX4_DIR``.
+    ulog : keep PX4's ULog (``SDLOG_MODE`` 0) in ``<out>/px4/work/log``; False: ``SDLOG_MODE -1``.
+    config : bridge options (host and port are set here: 127.0.0.1, 4560 + instance).
+    window_s : how far (simulated s) the plant may run ahead of PX4's clock.
+    window_wait_s : wall bound of one wait for PX4's clock; then the step goes anyway.
+    startup_max_s : simulated seconds PX4 gets to be armed in Offboard.
+    extra_params : ``param set-default`` values appended to the run's airframe copy.
+    one_cpu : run this thread and PX4 (all its threads inherit the mask) on one CPU from
+        ``start`` to ``finish`` (:func:`hil.placement.shared_cpu`): in lockstep they mostly
+        take turns (``bench/px4_speed.py`` measures both ways).
+    """
+
+    extra_columns = HilBridge.extra_columns + EXTRA_COLUMNS_PX4
+    swallowed: tuple[type[BaseException], ...] = (ConfigError, LinkClosed)
+
+    def __init__(self, firmware: str | Path | None = None, *, ulog: bool = True, config: BridgeConfig | None = None,
+                 window_s: float = 0.06, window_wait_s: float = 2.0, startup_max_s: float = 120.0,
+                 extra_params: dict | None = None, one_cpu: bool = False, stream: TextIO | None = None) -> None:
+        import contextlib
+        from dataclasses import replace
+
+        base = config if config is not None else BridgeConfig(noise=SensorNoise())
+        cfg = replace(base, host="127.0.0.1", port=0, allow_remote=False, wait_for_peer=True,
+                      connect_timeout_s=base.connect_timeout_s or 60.0, speed_factor=math.inf)
+        super().__init__(cfg, stream=stream)
+        check_range("window_s", window_s, 0.0, 10.0, low_open=True)
+        check_range("window_wait_s", window_wait_s, 0.0, 60.0, low_open=True)
+        check_range("startup_max_s", startup_max_s, 0.0, 3600.0, low_open=True)
+        self.firmware_path = firmware
+        self.ulog = ulog
+        self.window_us = int(window_s * 1e6)
+        self.window_wait_s = window_wait_s
+        self.startup_max_s = startup_max_s
+        self.extra_params = dict(extra_params or {})
+        self.build: Path | None = None
+        self.px4: Px4Sitl | None = None
+        self.offb: Px4Offboard | None = None
+        self.startup_s: float | None = None
+        self.window_waits = 0
+        self.window_timeouts = 0
+        self._k0 = 0
+        self._shift = (0.0, 0.0)
+        self._instance = None
+        self._cpu0: float | None = None
+        self.one_cpu = one_cpu
+        self.cpu: int | None = None
+        self._stack = contextlib.ExitStack()
+
+    # -- RudderSource ------------------------------------------------------------------------
+    def prepare(self, plant, setup):
+        self.build = find_px4(self.firmware_path)
+        holder: dict[str, socket.socket] = {}
+
+        def usable(n: int) -> bool:
+            s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            try:
+                s.bind(("127.0.0.1", SIM_PORT_BASE + n))
+            except OSError:
+                s.close()
+                return False
+            holder["sock"] = s
+            return True
+
+        self._instance = claim_instance(usable=usable)
+        self._bound = holder["sock"]
+        self.offb = Px4Offboard(self._instance.n, setup.plant.speed_m_s, stream=self.stream)
+        return super().prepare(plant, setup)
+
+    def start(self, out_dir: Path, stop) -> None:
+        self.px4 = Px4Sitl(self.build, Path(out_dir) / "px4", self._instance, ulog=self.ulog,
+                           extra_params=self.extra_params)
+        self._instance = None                              # the firmware releases it
+        self.offb.open()
+        self._cpu0 = time.process_time()
+        from .placement import shared_cpu
+
+        self.cpu = self._stack.enter_context(shared_cpu(self.one_cpu))    # PX4 inherits the mask
+        self.px4.start()
+        try:
+            super().start(out_dir, stop)
+        except ConfigError as exc:
+            why = self.px4.exit_reason()
+            raise LinkClosed(f"{exc}" + (f"; {why}" if why else "")) from None
+        self.offb.set_heading(self._reference(0.0))
+
+    def _px4_step(self, meas, k: int, last: bool) -> float:
+        ob = self.offb
+        t_usec = self._t_of(k)
+        if ob.px4_time_us is not None and self.link is not None:
+            if t_usec - ob.px4_time_us > self.window_us:
+                self.window_waits += 1
+                deadline = time.monotonic() + self.window_wait_s
+                while t_usec - ob.px4_time_us > self.window_us and self.link is not None:
+                    left = deadline - time.monotonic()
+                    if left <= 0:
+                        self.window_timeouts += 1
+                        break
+                    ob.poll(meas.t, min(left, 0.05))
+                    self._check_alive()
+        if self.link is None:
+            if self.px4 is not None and self.px4.proc is not None:
+                try:
+                    self.px4.proc.wait(timeout=2.0)        # a closed link is usually PX4 gone: say how
+                except Exception:
+                    pass
+            self._check_alive()
+            raise LinkClosed("PX4's simulator connection closed" + self._why())
+        shifted = _Shifted(meas, *self._shift) if self._shift != (0.0, 0.0) else meas
+        rudder = super().exchange(shifted, k + self._k0, last)
+        ob.update((t_usec - 1_000_000) * 1e-6)            # PX4's time: continuous across the reset
+        return rudder
+
+    def _t_of(self, k: int) -> int:
+        from .protocol import TIME_OFFSET_US
+
+        return TIME_OFFSET_US + (k + self._k0) * self._dt_us
+
+    def _why(self) -> str:
+        why = self.px4.exit_reason() if self.px4 is not None else None
+        return f" ({why})" if why else ""
+
+    def _check_alive(self) -> None:
+        if self.px4 is not None and self.px4.exit_reason() is not None:
+            raise LinkClosed(f"PX4 stopped: {self.px4.exit_reason()}")
+
+    def exchange(self, meas, k: int, last: bool) -> float:
+        self.offb.set_heading(self._reference(max(0.0, float(meas.t))))
+        return self._px4_step(meas, k, last)
+
+    def rudder(self, t_sim: float, limit_rad: float, sign: int) -> float:
+        """Neutral while PX4 says (HEARTBEAT) it is disarmed, whatever its last actuator message."""
+        if self.offb is not None and self.offb.heartbeats and not self.offb.armed:
+            return 0.0
+        return super().rudder(t_sim, limit_rad, sign)
+
+    def warmup(self, plant, stop=None) -> float:
+        """Step ``plant`` in lockstep until PX4 is armed in Offboard; returns the simulated seconds."""
+        t0 = plant.time
+        start = plant.measurement()
+        k = 0
+        while not self.offb.steering:
+            if stop is not None:
+                stop.check()
+            if plant.time - t0 > self.startup_max_s:
+                raise LinkClosed(f"PX4 not armed in Offboard after {self.startup_max_s:g} s of start-up; last "
+                                 "messages: " + "; ".join(s for _, s in self.offb.statustext[-3:]))
+            meas = plant.measurement()
+            self.offb.set_heading(self._reference(0.0))
+            rudder = self._px4_step(meas, k, False)
+            plant.step(rudder)
+            k += 1
+        self.startup_s = plant.time - t0
+        end = plant.measurement()
+        self._k0 += k
+        self._shift = (self._shift[0] + end.x - start.x, self._shift[1] + end.y - start.y)
+        return self.startup_s
+
+    def row(self, meas):
+        psi_ref, extra = super().row(meas)
+        ob = self.offb
+        extra["armed"] = float(ob.armed) if ob.heartbeats else extra["armed"]
+        extra.update({"px4_armed": float(ob.armed), "px4_offboard": float(ob.offboard),
+                      "px4_yaw": ob.yaw if ob.yaw is not None else math.nan,
+                      "px4_time_s": (ob.px4_time_us - 1_000_000) * 1e-6 if ob.px4_time_us else math.nan})
+        return psi_ref, extra
+
+    def metrics(self, wall_s: float) -> dict[str, Any]:
+        m = super().metrics(wall_s)
+        fw = self.px4
+        m = {"startup_s": self.startup_s, "bridge": m,
+             "px4": {"offboard": self.offb.summary() if self.offb else None,
+                     "window_waits": self.window_waits, "window_timeouts": self.window_timeouts,
+                     "instance": fw.n if fw else None, "shared_cpu": self.cpu,
+                     "cpu_s": {"px4": fw.cpu_s() if fw else None,
+                               "odrc": time.process_time() - self._cpu0 if self._cpu0 is not None else None},
+                     "firmware": None if fw is None else {
+                         "build": str(fw.build), "run_dir": str(fw.run_dir), "console": str(fw.stdout_path),
+                         "ulog": "on" if fw.ulog else "off (SDLOG_MODE -1)", "log_dir": str(fw.log_dir),
+                         "ulogs": fw.ulogs(), "exit": fw.exit_reason()}}}
+        self._metrics = m
+        return m
+
+    def finish(self, status: str, message: str) -> None:
+        try:
+            super().finish(status, message)
+        finally:
+            try:
+                if self.px4 is not None:
+                    self.px4.stop()
+                    m = getattr(self, "_metrics", None)
+                    if m is not None and m["px4"]["firmware"] is not None:
+                        m["px4"]["firmware"]["exit"] = self.px4.exit_reason()
+                        m["px4"]["firmware"]["ulogs"] = self.px4.ulogs()
+            finally:
+                if self.offb is not None:
+                    self.offb.close()
+                if self._instance is not None:
+                    self._instance.release()
+                    self._instance = None
+                self._stack.close()
+
+
+def run_px4(sc, *, firmware: str | Path | None = None, duration_s: float | None = None,
+            out_dir: str | Path | None = None, seed: int | None = None, plots: bool = True,
+            progress: bool | None = None, ulog: bool = True, extra_params: dict | None = None,
+            one_cpu: bool = False, stream: TextIO | None = None):
+    """``odrc run --controller px4``: scenario ``sc`` flown by PX4 SITL in Offboard.
+
+    Starts PX4 (``firmware``, default ``$ODRC_PX4_DIR``) in ``<out>/px4/``, runs its start-up in
+    lockstep before the scenario's t = 0 (``startup_s`` in ``metrics.json``), then the scenario
+    with the reference as PX4's heading set-point.  Returns an :class:`odrc.run_loop.RunResult`.
+    """
+    from odrc.run_loop import run_loop
+    from odrc.runner import default_out_dir, prepare_run
+
+    setup = prepare_run(sc, seed=seed, duration_s=duration_s)
+    out = Path(out_dir) if out_dir is not None else default_out_dir(sc, "px4")
+    src = Px4Source(firmware, ulog=ulog, extra_params=extra_params, one_cpu=one_cpu, stream=stream)
+    return run_loop(setup, src, out_dir=out, title=f"{sc.name} / px4",
+                    labels={"scenario": sc.name, "controller": "px4", "seed": seed}, plots=plots,
+                    progress=progress, stream=stream)

@@ -1,0 +1,243 @@
+"""PX4 SITL as a controller (``odrc run --controller px4``) and the bridge fixes real PX4 asked for.
+
+The firmware tests run the real PX4 SITL build named by ``ODRC_PX4_DIR`` (a folder with
+``bin/px4`` and ``etc/``) against the real plant through the one run loop, on 127.0.0.1, with
+PX4's ULog off; without the variable they are skipped with a reason naming it.  The bridge's
+bookkeeping tests (armed after a disarm, answer gaps, stream intervals) need no firmware.
+"""
+
+import os
+import signal
+import threading
+import time
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from hil import protocol as P
+from hil.bridge import BridgeConfig, HilBridge
+from hil.px4_firmware import AIRFRAME, AIRFRAME_NAME, ENV_VAR, Px4Sitl, claim_instance, find_px4
+from hil.px4_source import run_px4
+from odrc.errors import ConfigError
+from odrc.recorder import read_log
+from odrc.scenario import load_scenario
+
+
+# -- input checks, no firmware needed ------------------------------------------------------------
+def test_no_build_is_a_one_line_config_error_naming_the_variable(monkeypatch, tmp_path):
+    monkeypatch.delenv(ENV_VAR, raising=False)
+    with pytest.raises(ConfigError, match=ENV_VAR) as e:
+        find_px4(None)
+    assert "\n" not in str(e.value)
+    with pytest.raises(ConfigError, match="--firmware.*no such folder"):
+        find_px4(tmp_path / "missing")
+    (tmp_path / "bin").mkdir()
+    with pytest.raises(ConfigError, match="no bin/px4"):
+        find_px4(tmp_path)
+    monkeypatch.setenv(ENV_VAR, str(tmp_path))
+    with pytest.raises(ConfigError, match=ENV_VAR):
+        find_px4(None)
+
+
+def test_odrc_run_px4_without_a_build_writes_nothing(monkeypatch, tmp_path):
+    from odrc.cli import main
+
+    monkeypatch.delenv(ENV_VAR, raising=False)
+    out = tmp_path / "run"
+    code = main(["run", "--scenario", "calm", "--controller", "px4", "--out", str(out), "--quiet"])
+    assert code != 0 and not out.exists()
+
+
+def test_airframe_is_shipped_and_sets_what_the_run_needs():
+    text = AIRFRAME.read_text()
+    assert "rc.rover_ackermann_defaults" in text
+    for line in ("SIM_GZ_EN 0", "PWM_MAIN_FUNC1 201", "PWM_MAIN_FUNC2 101", "EKF2_GPS_CHECK 543"):
+        assert f"param set-default {line}" in text
+
+
+# -- the bridge's bookkeeping of a PX4 that answers at 100 Hz and only while armed ----------------
+def _bridge(lockstep="bounded"):
+    b = HilBridge(BridgeConfig(port=0, lockstep=lockstep, failsafe_timeout_s=0.2))
+    b._reference = lambda t: 0.0
+    b._t_usec = P.TIME_OFFSET_US
+    b._dt_us = 4000
+    return b
+
+
+def test_armed_column_drops_when_px4_stops_sending_after_a_disarm():
+    b = _bridge()
+    b.cmd, b._cmd_t = P.ActuatorCommand(1_000_000, 0.5, 0.3, True, True), 1.0
+    assert b.row(SimpleNamespace(t=1.1))[1]["armed"] == 1.0
+    assert not b._peer_silent(1.1)
+    # PX4 disarmed: no more HIL_ACTUATOR_CONTROLS; the last one said armed
+    assert b.row(SimpleNamespace(t=1.5))[1]["armed"] == 0.0
+    assert b._peer_silent(1.5)          # and it is not waited for (no bounded wait per step)
+    assert not _bridge("strict")._peer_silent(1.5)
+
+
+def test_answer_period_from_px4s_alternating_intervals():
+    b = _bridge()
+    t = 1_000_000
+    for i in range(40):
+        b._note_interval(8000 if i % 2 else 12000)
+        if i == 20:
+            b._note_interval(4000)          # a rare double answer does not set the period
+    assert b._period_us == 8000
+    b._last_answer_us = t
+    assert not b._answer_due(t + 4000)      # between two 100 Hz answers: no wait
+    assert b._answer_due(t + 8000) and b._answer_due(t + 12000)
+
+
+def test_next_answer_from_px4s_10_ms_timer_on_4_ms_steps():
+    """PX4's controller ticks every 10 ms and answers the first 4 ms sensor step at or after each
+    tick (12, 20, 32, 40, ... ms): the bridge waits only on the step the next tick lands on."""
+    b = _bridge()
+    ticks = [10_000 * n for n in range(1, 13)]
+    steps = [-(-tk // 4000) * 4000 for tk in ticks]                 # 12, 20, 32, 40, ..., 112, 120 ms
+    b.cmd = None
+    for a in steps:
+        b._handle(SimpleNamespace(get_msgId=lambda: P.MSG_HIL_ACTUATOR_CONTROLS, time_usec=a,
+                                  controls=[0.1, 0.5] + [0.0] * 14, mode=128, flags=1), 0.0, a)
+    assert b._timer_us == 10_000 and b._period_us == 8000 and b._last_answer_us == 120_000
+    due = [t for t in range(124_000, 140_001, 4000) if b._answer_due(t)]
+    assert due[0] == 132_000                                          # the 130 ms tick's step, not 124 or 128
+    b._answers.append(124_000)                                        # irregular answers: the plain rule
+    assert b._answer_due(124_000 + 8000 - 2000)
+
+
+def test_state_quaternion_interval_is_honoured():
+    b = _bridge()
+    b.link = SimpleNamespace(send=lambda msgs: None, mav=None)
+    msg = SimpleNamespace(command=P.mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, param1=P.MSG_HIL_STATE_QUATERNION,
+                          param2=5000.0)
+    b.link.mav = SimpleNamespace(command_ack_encode=lambda c, r: None)
+    b._command(msg)
+    due = [P.MSG_HIL_STATE_QUATERNION in b.due_streams(k, P.TIME_OFFSET_US + 4000 * k) for k in range(1000)]
+    assert sum(due) == 800                  # 200 Hz from 250 Hz steps
+    msg.param2 = 0.0
+    b._command(msg)
+    assert all(P.MSG_HIL_STATE_QUATERNION in b.due_streams(k, P.TIME_OFFSET_US + 4000 * k) for k in range(10))
+
+
+# -- the real PX4 ------------------------------------------------------------------------------
+def _build():
+    path = os.environ.get(ENV_VAR)
+    if not path:
+        pytest.skip(f"{ENV_VAR} is not set: PX4's SITL build folder (bin/px4 and etc/)")
+    return find_px4(path)
+
+
+def test_run_folder_is_a_writable_copy_with_the_airframe_and_module_links(tmp_path):
+    build = _build()
+    lock = claim_instance()
+    try:
+        fw = Px4Sitl(build, tmp_path / "px4", lock, ulog=False, extra_params={"RO_YAW_P": 2.5})
+        fw.prepare_folder()
+        frame = tmp_path / "px4" / "etc" / "init.d-posix" / "airframes" / AIRFRAME_NAME
+        text = frame.read_text()
+        assert text.startswith(AIRFRAME.read_text())
+        assert "param set-default SDLOG_MODE -1" in text and "param set-default RO_YAW_P 2.5" in text
+        assert os.access(tmp_path / "px4" / "etc" / "init.d-posix" / "rcS", os.W_OK)
+        links = list((tmp_path / "px4" / "bin").glob("px4-*"))
+        assert len(links) > 50 and all(p.is_symlink() and p.resolve() == (build / "bin" / "px4").resolve()
+                                       for p in links if p.name != "px4-alias.sh")
+        with pytest.raises(ConfigError, match="RO_yaw"):
+            Px4Sitl(build, tmp_path / "x", lock, extra_params={"RO_yaw": 1})
+    finally:
+        lock.release()
+
+
+HOLD_S, STEP_S, STEP_DEG = 3.0, 22.0, 30.0
+
+
+@pytest.fixture(scope="module")
+def flight(tmp_path_factory):
+    """``odrc run --controller px4`` (run_px4, the one run loop) on calm with 0 -> +30 deg at t = 3 s."""
+    build = _build()
+    sc = load_scenario("calm").with_overrides({
+        "reference": {"heading_deg": 0.0, "steps": [[HOLD_S, STEP_DEG]]},
+        "run": {"duration_s": HOLD_S + STEP_S}})
+    out = tmp_path_factory.mktemp("px4-run")
+    result = run_px4(sc, firmware=build, out_dir=out, plots=False, ulog=False)
+    m = result.metrics
+    print(f"\npx4 through the run loop: {m['sim_s']:.1f} s simulated in {m['wall_s']:.2f} s wall "
+          f"({m['rtf']:.1f}x real time), start-up {m['startup_s']:.2f} s simulated in {m['startup_wall_s']:.2f} s; "
+          f"cpu {m['px4']['cpu_s']}")
+    return read_log(result.log_path), result
+
+
+def test_px4_starts_up_in_lockstep_arms_in_offboard_before_the_scenario(flight):
+    log, result = flight
+    m = result.metrics
+    assert result.status == "completed", result.message
+    assert 0.5 < m["startup_s"] < 60.0 and m["startup_wall_s"] > 0
+    ob = m["px4"]["offboard"]
+    assert ob["armed"] and ob["main_mode"] == 6 and ob["disarms"] == 0
+    assert ob["milestones"]["armed_s"] <= m["startup_s"] + 1e-9
+    assert log["t"][0] == 0.0 and np.all(log["px4_armed"] == 1.0) and np.all(log["px4_offboard"] == 1.0)
+    assert np.all(log["armed"] == 1.0)
+    assert ob["max_setpoint_gap_s"] < 0.2                       # well inside COM_OF_LOSS_T = 1 s
+    # PX4's clock continues across the plant's reset: it is the scenario's t plus the start-up
+    assert np.allclose(log["px4_time_s"] - log["t"], m["startup_s"], atol=0.15)
+    out = result.out_dir
+    for name in ("log.csv", "metrics.json", "link.tlog", "px4/px4.out", "px4/px4.cmd"):
+        assert (out / name).stat().st_size > 0
+    fw = m["px4"]["firmware"]
+    assert fw["ulog"].startswith("off") and fw["ulogs"] == []
+    assert fw["exit"] is not None                               # stopped at the end of the run
+
+
+def test_px4_turns_the_hull_the_right_way_on_a_step(flight):
+    log, _ = flight
+    t, psi = log["t"], np.degrees(log["psi"])
+    before = psi[t < HOLD_S]
+    assert np.all(np.abs(before) < 10.0)
+    after = psi[(t > HOLD_S + 8.0)]
+    assert after.mean() > 0.5 * STEP_DEG and psi.max() > 0.8 * STEP_DEG, (after.mean(), psi.max())
+    # PX4's steering was to starboard (positive) right after the step, and its yaw is the hull's
+    step = (t > HOLD_S) & (t < HOLD_S + 2.0)
+    assert log["steering"][step].max() > 0.5
+    err = np.degrees(np.abs(np.angle(np.exp(1j * (log["px4_yaw"] - log["psi"])))))
+    assert np.median(err) < 2.0
+
+
+def test_bridge_counts_no_faults_for_px4s_normal_answers(flight):
+    log, result = flight
+    b = result.metrics["bridge"]
+    f = b["faults"]
+    assert f["disconnects"] == f["lockstep_timeouts"] == f["answer_gaps"] == f["failsafe_entries"] == 0
+    assert f["nonfinite_actuator"] == f["out_of_range_actuator"] == 0
+    assert b["answer_period_us"] == 8000 and b["steps_not_waited"] > 0 and b["peer_lockstep_flag"] is True
+    assert b["stream_intervals_us"][str(P.MSG_HIL_STATE_QUATERNION)] == 5000     # PX4's request, honoured
+    assert np.nanmax(np.abs(log["throttle"])) > 0.1                  # PX4's speed loop drives the throttle
+
+
+def test_px4_killed_mid_run_ends_it_with_a_reason_and_keeps_every_row(tmp_path):
+    """SIGKILL to PX4 during the scenario: status error naming the signal, every logged row
+    kept in log.csv and counted in metrics.json."""
+    build = _build()
+    sc = load_scenario("calm").with_overrides({"run": {"duration_s": 200.0}})
+    out = tmp_path / "run"
+    started = threading.Event()
+
+    def kill_when_flying():
+        deadline = time.monotonic() + 600.0          # hang guard only
+        while time.monotonic() < deadline:
+            log = out / "log.csv"
+            if log.exists() and log.read_text().count("\n") > 50:
+                started.set()
+                os.killpg(int((out / "px4" / "px4.pid").read_text()), signal.SIGKILL)
+                return
+            time.sleep(0.01)
+
+    killer = threading.Thread(target=kill_when_flying, daemon=True)
+    killer.start()
+    result = run_px4(sc, firmware=build, out_dir=out, plots=False, ulog=False)
+    killer.join(60)
+    assert started.is_set()
+    assert result.status == "error" and "signal 9" in result.message, result.message
+    rows = read_log(result.log_path)
+    assert result.metrics["rows"] == rows["t"].size >= 50
+    assert 0.0 < result.metrics["sim_s"] < 200.0
+    assert "signal 9" in result.metrics["px4"]["firmware"]["exit"]

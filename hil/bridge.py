@@ -284,11 +284,13 @@ class HilBridge:
 
     def close(self) -> None:
         self._drop_peer(reason=None)
-        if self.listener is not None:
-            self.listener.close()
-            self.listener = None
+        for sock in (self.listener, self._bound):   # a socket handed over and not yet listening too
+            if sock is not None:
+                sock.close()
+        self.listener = self._bound = None
         if self.tlog is not None:
             self.tlog.close()
+            self.tlog = None
 
     def _say(self, text: str) -> None:
         print(f"odrc hil: {text}", file=self.stream, flush=True)

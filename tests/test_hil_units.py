@@ -283,6 +283,9 @@ def test_a_reserved_port_is_ours_and_refuses_connects_until_the_bridge_listens()
     finally:
         bridge.close()
     assert sock.fileno() == -1                     # the bridge owned it and closed it
+    unused = reserve_tcp_port()                     # handed over, never opened: closed all the same
+    HilBridge(BridgeConfig(port=0), listener=unused).close()
+    assert unused.fileno() == -1
 
 
 # -- estimator -----------------------------------------------------------------------------------

@@ -147,10 +147,11 @@ class ArduPilotGcs:
             self.listener = s
         return int(self.listener.getsockname()[1])
 
-    def accept(self, watch=None) -> None:
+    def accept(self, watch=None, stop=None) -> None:
         """Wait (wall, ``accept_timeout_wall_s``) for ArduPilot to connect.
 
-        ``watch`` () -> str or None: a reason string (the firmware exited) ends the wait.
+        ``watch`` () -> str or None: a reason string (the firmware exited) ends the wait;
+        ``stop``: the run's :class:`odrc.stop.StopRequest` (Ctrl-C / SIGTERM end it too).
         Raises :class:`LinkClosed` on timeout.
         """
         if self.listener is None:
@@ -164,6 +165,8 @@ class ArduPilotGcs:
                 mav.robust_parsing = True
                 self.link = MavlinkLink(sock, mav, self.stats, self.tlog)
                 return
+            if stop is not None:
+                stop.check()
             why = watch() if watch is not None else None
             if why:
                 raise LinkClosed(f"ArduPilot did not connect its MAVLink port: {why}")

@@ -379,6 +379,9 @@ class ArduPilotJson:
         self.cfg = config
         self.dt = check_range("physics_dt_s", physics_dt_s, 0.0, 1.0, low_open=True)
         self.watch = watch
+        #: the run's stop request (odrc.stop.StopRequest), checked while a wait blocks, so that
+        #: Ctrl-C / SIGTERM end a wait for ArduPilot as "interrupted" at once (set by the source)
+        self.stop = None
         self.stream = stream if stream is not None else sys.stderr
         self.counters = JsonCounters()
         self.sock: socket.socket | None = None
@@ -488,6 +491,8 @@ class ArduPilotJson:
                     now = time.monotonic()
                     if now >= deadline:
                         raise LockstepTimeout(self._timeout_text(timeout_s)) from None
+                    if self.stop is not None:
+                        self.stop.check()
                     if self.watch is not None and now >= next_watch:
                         next_watch = now + 0.2
                         why = self.watch()

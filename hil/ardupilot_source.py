@@ -131,10 +131,10 @@ class ArduPilotSource:
                        rate_hz=self.frame_rate_hz or int(round(1.0 / proto.dt)), home=self.home,
                        speedup=self.speedup, extra_defaults=self.extra_defaults)
         self.firmware = fw
-        proto.watch = fw.exit_reason
+        proto.watch, proto.stop = fw.exit_reason, stop
         self.cpu = self._stack.enter_context(shared_cpu(self.one_cpu))   # ardurover inherits the mask
         fw.start()
-        self.gcs.accept(fw.exit_reason)
+        self.gcs.accept(fw.exit_reason, stop)
         self.gcs.set_heading(self.reference(0.0))
 
     def _gcs(self, meas) -> None:
@@ -185,7 +185,9 @@ class ArduPilotSource:
         """Start-up length, the link's and the client's summaries, where ardurover ran and
         logged; ``finish`` adds how it exited to this same dict (the loop writes it after)."""
         fw = self.firmware
+        faults = (self.proto.summary().get("faults") or {}) if self.proto else {}
         self._metrics = {"startup_s": self.startup_s,
+                "lockstep_faults": int(sum(v for v in faults.values() if isinstance(v, (int, float)))),
                 "ardupilot": {"cpu": self.cpu, "json": self.proto.summary() if self.proto else None, "gcs": self.gcs.summary(),
                               "firmware": None if fw is None else {
                                   "binary": str(fw.binary), "run_dir": str(fw.run_dir),
@@ -241,7 +243,7 @@ class ArduPilotJsonSource:
         return Cadence(pc.physics_dt_s, 1, max(1, int(round(setup.control_dt_s / pc.physics_dt_s))))
 
     def start(self, out_dir: Path, stop: Any = None) -> None:
-        pass                                               # the first exchange waits for the first frame
+        self.proto.stop = stop                             # the first exchange waits for the first frame
 
     def exchange(self, meas: Any, k: int, last: bool) -> float:
         if last and self.proto.last is not None:
@@ -285,3 +287,21 @@ def run_ardupilot(sc, *, firmware: str | Path | None = None, duration_s: float |
     return run_loop(setup, ArduPilotSource(firmware, stream=stream), out_dir=out, title=f"{sc.name} / ardupilot",
                     labels={"scenario": sc.name, "controller": "ardupilot", "seed": seed}, plots=plots,
                     progress=progress, stream=stream)
+
+
+def run_ardupilot_case(sc, *, duration_s: float | None = None, seed: int | None = None,
+                       out_dir: str | Path | None = None, plots: bool = False, progress: bool | None = False,
+                       firmware: str | Path | None = None):
+    """A headless ardupilot run for ``odrc compare``, ``regress`` and ``sweep`` (the ``run_case`` of
+    :data:`hil.cli.ARDUPILOT_PILOT`): :func:`run_ardupilot` with the firmware's chatter in
+    ``<out>/ardupilot.txt`` instead of stderr.  Every call starts its own ardurover (its own
+    instance number and ports), so parallel workers run separate firmware instances."""
+    out = Path(out_dir) if out_dir is not None else None
+    if out is None:
+        from odrc.runner import default_out_dir
+
+        out = default_out_dir(sc, "ardupilot")
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / "ardupilot.txt", "w", encoding="utf-8") as chatter:
+        return run_ardupilot(sc, firmware=firmware, duration_s=duration_s, out_dir=out, seed=seed, plots=plots,
+                             progress=progress, stream=chatter)

@@ -32,6 +32,11 @@ DEFAULT_GCS = "udp:127.0.0.1:14550"
 DEFAULT_JSON_LISTEN = "udp:127.0.0.1:9002"
 #: Simulator protocols of ``odrc hil``.
 PROTOCOLS = ("px4", "ardupilot-json")
+#: ``odrc hil`` options of PX4's simulator protocol (MAVLink, sensors, lockstep): with
+#: ``--protocol ardupilot-json`` they are refused rather than silently ignored (argparse dests).
+PX4_ONLY_OPTIONS = ("signing_key", "steering_channel", "steering_reversed", "mag_field", "spin_us", "lockstep",
+                    "timeout", "bound_ms", "first_actuator_wait", "failsafe", "failsafe_timeout", "speed", "no_wait",
+                    "connect_timeout", "throttle_channel", "noise", "origin", "log_period", "no_tlog")
 
 
 # -- scenario passing -------------------------------------------------------------------------
@@ -178,7 +183,7 @@ def add_hil_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-tlog", action="store_true", help="do not write link.tlog")
     p.add_argument("--no-plots", action="store_true")
     p.add_argument("--quiet", action="store_true")
-    p.set_defaults(handler=hil_main)
+    p.set_defaults(handler=hil_main, px4_option_defaults={d: p.get_default(d) for d in PX4_ONLY_OPTIONS})
 
     p = sub.add_parser("autopilot", help="our heading autopilot as a MAVLink client of 'odrc hil'",
                        description="Plays PX4's side: connects (retrying), heartbeats, arms, answers every "
@@ -262,6 +267,10 @@ def _serve_ardupilot_json(sc, args):
 
     from .link import parse_endpoint
 
+    given = [d for d, default in args.px4_option_defaults.items() if getattr(args, d) != default]
+    if given:
+        raise ConfigError(f"--{given[0].replace('_', '-')}: applies to --protocol px4 only (ArduPilot's JSON "
+                          "backend synthesises its sensors itself and runs in strict lockstep on frame_count)")
     scheme, host, port = parse_endpoint(args.listen or DEFAULT_JSON_LISTEN, "udp", "127.0.0.1", 9002, "--listen")
     if scheme not in ("udp", "udpin"):
         raise ConfigError(f"--listen = {args.listen!r}: expected a udp: address for --protocol ardupilot-json")
@@ -458,9 +467,43 @@ def _run_ardupilot_from_args(sc, args: argparse.Namespace):
                          plots=not args.no_plots, progress=None if not args.quiet else False)
 
 
+def _run_ardupilot_case(sc, **kw):
+    """``odrc compare / regress / sweep`` runs of ardupilot (module level: pickled by reference
+    into their worker processes; each call starts its own ardurover instance and ports)."""
+    from .ardupilot_source import run_ardupilot_case
+
+    return run_ardupilot_case(sc, **kw)
+
+
 #: ``odrc run --controller ardupilot``: ArduPilot Rover SITL as a child process (JSON physics link).
 ARDUPILOT_PILOT = PeerPilot("ardupilot", "ArduPilot Rover SITL (ardurover) in GUIDED, started as a child process",
-                            _add_ardupilot_run_options, _run_ardupilot_from_args)
+                            _add_ardupilot_run_options, _run_ardupilot_from_args, run_case=_run_ardupilot_case)
+
+
+def _add_px4_run_options(p: argparse.ArgumentParser) -> None:
+    # --firmware is shared with --controller ardupilot (one option, read by whichever pilot runs)
+    if "--firmware" in p._option_string_actions:
+        act = p._option_string_actions["--firmware"]
+        act.help = (act.help or "") + "; with --controller px4: PX4's SITL build folder, bin/px4 and etc/ " \
+                                      "(default: $ODRC_PX4_DIR)"
+    else:
+        p.add_argument("--firmware", metavar="PATH", default=None,
+                       help="with --controller px4: PX4's SITL build folder, bin/px4 and etc/ (default: $ODRC_PX4_DIR)")
+    p.add_argument("--px4-ulog", choices=("on", "off"), default="on",
+                   help="with --controller px4: PX4's own ULog in <out>/px4/work/log (on, default) or SDLOG_MODE -1")
+
+
+def _run_px4_from_args(sc, args: argparse.Namespace):
+    from .px4_source import run_px4
+
+    return run_px4(sc, firmware=args.firmware, duration_s=args.duration, out_dir=args.out, seed=args.seed,
+                   plots=not args.no_plots, progress=None if not args.quiet else False,
+                   ulog=getattr(args, "px4_ulog", "on") == "on")
+
+
+#: ``odrc run --controller px4``: PX4 SITL as a child process in Offboard (PX4's simulator protocol).
+PX4_PILOT = PeerPilot("px4", "PX4 SITL (bin/px4, Ackermann rover stack) in Offboard, started as a child process",
+                      _add_px4_run_options, _run_px4_from_args)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

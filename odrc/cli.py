@@ -76,7 +76,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_hil_commands, peers = _hil_parts()
     add_run_commands(sub, peers)
-    add_regress_commands(sub)
+    add_regress_commands(sub, peers)
     add_hil_commands(sub)
     return parser
 
@@ -87,9 +87,9 @@ def _hil_parts() -> tuple[Callable[[argparse._SubParsersAction], None], tuple[Pe
 
     hil depends on odrc, never the reverse, except here, where the command line is put together.
     """
-    from hil.cli import ARDUPILOT_PILOT, MAVLINK_PILOT, add_hil_commands
+    from hil.cli import ARDUPILOT_PILOT, MAVLINK_PILOT, PX4_PILOT, add_hil_commands
 
-    return add_hil_commands, (MAVLINK_PILOT, ARDUPILOT_PILOT)
+    return add_hil_commands, (MAVLINK_PILOT, ARDUPILOT_PILOT, PX4_PILOT)
 
 
 def _scenarios(args: argparse.Namespace) -> int:

@@ -78,9 +78,22 @@ class PeerPilot:
         Adds its own options to ``odrc run`` (named so that their help says they apply to it).
     run : callable (scenario, args) -> odrc.runner.RunResult
         Runs the loaded scenario with the parsed ``odrc run`` arguments.
+    run_case : callable or None
+        Runs a loaded scenario headless with the keywords of :func:`odrc.runner.run_scenario`
+        (``duration_s``, ``seed``, ``out_dir``, ``plots``, ``progress``) and returns its
+        :class:`~odrc.run_loop.RunResult`: how ``odrc compare``, ``odrc regress`` and ``odrc
+        sweep`` run this pilot.  A module-level function, so that it reaches their worker
+        processes pickled by reference (each call starts its own instance of the external
+        program).  None: the pilot is offered by ``odrc run`` only.
     """
 
     name: str
     help: str
     add_options: Callable[[argparse.ArgumentParser], None]
     run: Callable[[Any, argparse.Namespace], Any]
+    run_case: Callable[..., Any] | None = None
+
+
+def case_runners(peers: Iterable[PeerPilot]) -> dict[str, Callable[..., Any]]:
+    """``{name: run_case}`` of the peers that compare, regress and sweep can run."""
+    return {p.name: p.run_case for p in peers if p.run_case is not None}

@@ -10,10 +10,9 @@ from __future__ import annotations
 import math
 import tempfile
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 from .errors import ConfigError
-from .runner import run_scenario
 from .scenario import load_scenario
 
 #: Columns of the table: metric key, header, scale to the displayed unit.
@@ -23,8 +22,16 @@ COLUMNS = (("rms_psi_e", "rms psi_e (deg)", 180 / math.pi), ("max_abs_psi_e", "m
 
 
 def compare(scenarios: Sequence[str], controllers: Sequence[str], *, duration_s: float | None, seed: int,
-            out_dir: str | Path | None = None) -> list[dict]:
-    """Run every scenario under every controller; returns one dict of metrics per run."""
+            out_dir: str | Path | None = None,
+            runners: Mapping[str, Callable[..., Any]] | None = None) -> list[dict]:
+    """Run every scenario under every controller; returns one dict of metrics per run.
+
+    ``runners`` run the external pilots among ``controllers`` (``{name: run_case}`` of
+    :func:`odrc.cli_common.case_runners`, given by the command line); the others are in-process.
+    An external pilot's heading metrics leave out its start-up (run before t = 0), so they
+    compare with the in-process rows.
+    """
+    from .regress.runs import run_one
     if not scenarios or not controllers:
         raise ConfigError("compare: expected at least one scenario and one controller")
     base = Path(out_dir) if out_dir else Path(tempfile.mkdtemp(prefix="odrc-compare-"))
@@ -32,8 +39,8 @@ def compare(scenarios: Sequence[str], controllers: Sequence[str], *, duration_s:
     for name in scenarios:
         sc = load_scenario(name)
         for ctrl in controllers:
-            res = run_scenario(sc, controller=ctrl, duration_s=duration_s, seed=seed,
-                               out_dir=base / f"{sc.name}-{ctrl}", plots=False, progress=False)
+            res = run_one(sc, ctrl, (runners or {}).get(ctrl), duration_s=duration_s, seed=seed,
+                          out_dir=base / f"{sc.name}-{ctrl}")
             rows.append({"scenario": sc.name, "controller": ctrl, "status": res.status, **res.metrics})
     return rows
 

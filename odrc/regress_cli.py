@@ -11,22 +11,28 @@ import argparse
 import sys
 from pathlib import Path
 
-from .cli_common import add_scenario_argument, parse_list
+from typing import Sequence
+
+from .cli_common import PeerPilot, add_scenario_argument, case_runners, parse_list
 from .controllers.registry import names
 from .errors import ConfigError
 
 DEFAULT_BASELINES = "tests/baselines"
 
 
-def add_regress_commands(sub: argparse._SubParsersAction) -> None:
+def add_regress_commands(sub: argparse._SubParsersAction, peers: Sequence[PeerPilot] = ()) -> None:
+    """Register ``regress``, ``sweep`` and ``sweep-plot``; the ``peers`` with a ``run_case``
+    (e.g. ``ardupilot``) are accepted as controllers of ``regress`` and ``sweep``."""
+    runners = case_runners(peers)
     p = sub.add_parser("regress", help="run the regression suite and compare every metric with its baseline",
                        description="Run scenario x controller cases with fixed seeds and compare every metric of "
                                    "metrics.json with the committed baseline (tests/baselines/<scenario>__<controller>"
                                    ".json). Exit 1 when a metric got worse beyond its tolerance.")
     p.add_argument("--update", action="store_true", help="rewrite the baselines from these runs and show the diff")
     p.add_argument("--controllers", default=None, metavar="A,B",
-                   help=f"closed-loop controllers (default {','.join(names(in_suite=True))}); manoeuvre scenarios "
-                        f"run their own")
+                   help=f"closed-loop controllers (default {','.join(names(in_suite=True))}); external pilots "
+                        f"({','.join(runners) or 'none'}) when named here, they need their firmware; manoeuvre "
+                        f"scenarios run their own")
     p.add_argument("--scenarios", default=None, metavar="A,B",
                    help="scenario names or files (default: the cases that have baselines; with --update: all shipped)")
     p.add_argument("--baselines", default=DEFAULT_BASELINES, metavar="DIR",
@@ -34,7 +40,7 @@ def add_regress_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=int, default=None, metavar="N", help="parallel processes (default: CPUs)")
     p.add_argument("--keep", default=None, metavar="DIR", help="keep each run's log.csv and metrics.json here")
     p.add_argument("--only-changes", action="store_true", help="print only the metrics that are not ok")
-    p.set_defaults(handler=_regress)
+    p.set_defaults(handler=_regress, runners=runners)
 
     p = sub.add_parser("sweep", help="grid of runs over sea state, current and seeds -> CSV and heat maps",
                        description="Runs every combination of the grid for each controller; one CSV row per run "
@@ -49,7 +55,9 @@ def add_regress_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--current-dir", default=None, metavar="RANGE", help="current direction rel. to heading (deg)")
     p.add_argument("--seeds", type=int, default=1, metavar="N", help="run seeds seed-base .. seed-base+N-1 (default 1)")
     p.add_argument("--seed-base", type=int, default=0, metavar="K", help="first seed (default 0)")
-    p.add_argument("--controllers", default="odrc,lqr", metavar="A,B", help="controllers (default odrc,lqr)")
+    p.add_argument("--controllers", default="odrc,lqr", metavar="A,B",
+                   help="controllers (default odrc,lqr)" + (f"; external pilots {','.join(runners)} run one firmware "
+                                                            "instance per worker" if runners else ""))
     p.add_argument("--duration", type=float, default=60.0, metavar="S", help="simulated seconds per run (default 60)")
     p.add_argument("--workers", type=int, default=None, metavar="N", help="parallel workers (default: CPUs)")
     p.add_argument("--backend", default="local", choices=("local", "dask"),
@@ -63,7 +71,7 @@ def add_regress_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--plots", default=None, metavar="DIR", help="figure folder (default: beside --out)")
     p.add_argument("--no-plots", action="store_true", help="skip the heat maps")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(handler=_sweep)
+    p.set_defaults(handler=_sweep, runners=runners)
 
     p = sub.add_parser("sweep-plot", help="heat maps and the ODRC-minus-LQR difference of a sweep CSV")
     p.add_argument("csv", help="sweep results file")
@@ -95,7 +103,7 @@ def _regress(args: argparse.Namespace) -> int:
     if not args.update and not base_dir.is_dir():
         raise ConfigError(f"--baselines = {args.baselines!r}: no such folder; expected the baseline folder "
                           f"(run from the repository root, or odrc regress --update to create it)")
-    cases = select_cases(base_dir, scens, ctrls, all_shipped=args.update)
+    cases = select_cases(base_dir, scens, ctrls, all_shipped=args.update, runners=getattr(args, "runners", None))
     if not cases:
         raise ConfigError(f"--baselines = {args.baselines!r}: no baseline files (<scenario>__<controller>.json) "
                           f"match; expected some, or odrc regress --update to write them")
@@ -138,7 +146,7 @@ def _sweep(args: argparse.Namespace) -> int:
     ctrls = parse_list("--controllers", args.controllers)
     grid = grid_from_options(sc, controllers=ctrls, duration_s=args.duration, hs=args.hs, wave_dir=args.wave_dir,
                              current=args.current, current_dir=args.current_dir, seeds=args.seeds,
-                             seed_base=args.seed_base)
+                             seed_base=args.seed_base, external=tuple(getattr(args, "runners", None) or ()))
     if args.retry_errors and not args.resume:
         raise ConfigError("--retry-errors: expected together with --resume")
     if args.resume and args.overwrite:
@@ -151,7 +159,7 @@ def _sweep(args: argparse.Namespace) -> int:
               + f" -> {args.out}", file=sys.stderr)
     res = run_sweep(grid, sc, args.out, backend=args.backend, workers=workers, address=args.address,
                     resume=args.resume, overwrite=args.overwrite, retry_errors=args.retry_errors,
-                    progress=not args.quiet)
+                    progress=not args.quiet, runners=getattr(args, "runners", None))
     if not args.quiet:
         print(f"odrc sweep: {res.status}: {res.done} runs in {res.wall_s:.1f} s ({res.runs_per_minute:.1f} runs/min)"
               + (f", {res.skipped} kept from before" if res.skipped else "")

@@ -12,7 +12,7 @@ import os
 import sys
 from typing import Sequence
 
-from .cli_common import PeerPilot, add_scenario_argument, check_duration
+from .cli_common import PeerPilot, add_scenario_argument, case_runners, check_duration
 from .controllers.registry import IN_PROCESS_NAMES, REGISTRY
 from .errors import ConfigError
 
@@ -42,12 +42,14 @@ def add_run_commands(sub: argparse._SubParsersAction, peers: Sequence[PeerPilot]
 
     p = sub.add_parser("compare", help="several controllers on the same scenarios and seed, side by side")
     p.add_argument("--scenarios", default="paper,waves", help="comma-separated names or files")
-    p.add_argument("--controllers", default="odrc,odrc-oracle,lqr,pid", help="comma-separated controllers")
+    runners = case_runners(peers)
+    p.add_argument("--controllers", default="odrc,odrc-oracle,lqr,pid",
+                   help="comma-separated controllers" + (f" (external pilots too: {', '.join(runners)})" if runners else ""))
     p.add_argument("--duration", type=float, default=None, metavar="S")
     p.add_argument("--seed", type=int, default=1, metavar="N")
     p.add_argument("--out", default=None, metavar="DIR", help="keep the runs here (default: a temporary folder)")
     p.add_argument("--markdown", action="store_true", help="print a Markdown table")
-    p.set_defaults(handler=_compare)
+    p.set_defaults(handler=_compare, runners=runners)
 
     p = sub.add_parser("view", help="open MuJoCo's interactive viewer on a running scenario")
     add_scenario_argument(p)
@@ -80,13 +82,15 @@ def _run(args: argparse.Namespace) -> int:
 def _compare(args: argparse.Namespace) -> int:
     from .controller_comparison import compare, format_table
 
+    runners = getattr(args, "runners", None) or {}
+    accepted = IN_PROCESS_NAMES + tuple(n for n in runners if n not in IN_PROCESS_NAMES)
     controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
-    bad = [c for c in controllers if c not in IN_PROCESS_NAMES]
+    bad = [c for c in controllers if c not in accepted]
     if bad:
-        raise ConfigError(f"--controllers: {bad[0]!r} is not one of {', '.join(IN_PROCESS_NAMES)}")
+        raise ConfigError(f"--controllers: {bad[0]!r} is not one of {', '.join(accepted)}")
     check_duration("--duration", args.duration)
     rows = compare([s.strip() for s in args.scenarios.split(",") if s.strip()], controllers,
-                   duration_s=args.duration, seed=args.seed, out_dir=args.out)
+                   duration_s=args.duration, seed=args.seed, out_dir=args.out, runners=runners)
     print(format_table(rows, markdown=args.markdown))
     return 0
 

@@ -399,6 +399,12 @@ def test_boat_parameters_say_why():
                 j -= 1
             assert j >= 0 and lines[j].startswith("#"), f"{name}: no comment says why"   # ... to its comment
     assert params["FRAME_CLASS"] == 2 and params["SERVO1_FUNCTION"] == 26 and params["SERVO3_FUNCTION"] == 70
+    # The steering gains follow from the Nomoto K (0.41 1/s) identified on zigzag10: FF = 1 / (K x
+    # rudder limit x Rover's speed scaling 1 m/s / 2 m/s); the heading loop's damping ~0.8.
+    a = 0.41 * math.radians(35.0) * 0.5
+    assert params["ATC_STR_RAT_FF"] == pytest.approx(1 / a, rel=0.02)
+    lag = 2.0 / (1 + a * params["ATC_STR_RAT_P"])
+    assert 0.7 <= 1 / (2 * math.sqrt(params["ATC_STR_ANG_P"] * lag)) <= 0.9
 
 
 def test_parallel_runs_get_different_instances(tmp_path):
@@ -538,7 +544,7 @@ def test_firmware_killed_mid_run_ends_it_with_a_reason_and_keeps_every_row(tmp_p
     assert started.is_set()
     assert result.status == "error" and "signal 9" in result.message, result.message
     rows = read_log(result.log_path)
-    assert result.metrics["rows"] == rows["t"].size > 50
+    assert result.metrics["rows"] == rows["t"].size >= 50      # the killer saw 50 rows (and the header)
     assert 0.0 < result.metrics["sim_s"] < 200.0
     assert "signal 9" in result.metrics["ardupilot"]["firmware"]["exit"]
 
@@ -606,12 +612,46 @@ def test_odrc_hil_serves_ardupilots_json_protocol(tmp_path):
     assert m["ardupilot"]["json"]["counters"]["bad_length"] + m["ardupilot"]["json"]["counters"]["bad_magic"] > 0
 
 
-def test_odrc_hil_json_refuses_a_tcp_listen_address():
+@pytest.mark.parametrize("extra, message", [
+    (["--listen", "tcp:127.0.0.1:9002"],
+     "odrc: error: --listen = 'tcp:127.0.0.1:9002': expected a udp: address for --protocol ardupilot-json"),
+    (["--lockstep", "strict"], "odrc: error: --lockstep: applies to --protocol px4 only (ArduPilot's JSON backend "
+                               "synthesises its sensors itself and runs in strict lockstep on frame_count)"),
+    (["--noise", "0"], "odrc: error: --noise: applies to --protocol px4 only"),
+])
+def test_odrc_hil_json_refuses_what_it_cannot_honour(extra, message, tmp_path):
     import subprocess
     import sys
 
-    res = subprocess.run([sys.executable, "-m", "odrc", "hil", "--protocol", "ardupilot-json", "--listen",
-                          "tcp:127.0.0.1:9002", "--scenario", "calm"], capture_output=True, text=True, timeout=120)
+    out = tmp_path / "run"
+    res = subprocess.run([sys.executable, "-m", "odrc", "hil", "--protocol", "ardupilot-json", "--scenario", "calm",
+                          "--out", str(out), *extra], capture_output=True, text=True, timeout=120)
     assert res.returncode == 2
-    assert res.stderr.strip().splitlines() == [
-        "odrc: error: --listen = 'tcp:127.0.0.1:9002': expected a udp: address for --protocol ardupilot-json"]
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(message)
+    assert not out.exists()                     # refused before anything was written
+
+
+def test_ctrl_c_while_waiting_for_ardupilot_ends_the_run_interrupted(tmp_path):
+    """SIGINT while ``odrc hil --protocol ardupilot-json`` waits for the first servo packet:
+    status interrupted, exit code 130, the run's files written (not a 60 s wait, then error)."""
+    import json
+    import subprocess
+    import sys
+
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "odrc", "hil", "--protocol", "ardupilot-json", "--listen",
+                             "udp:127.0.0.1:0", "--scenario", "calm", "--duration", "2", "--out", str(out),
+                             "--quiet", "--no-plots"], stderr=subprocess.PIPE, text=True)
+    try:
+        assert "waiting for ArduPilot's servo packets" in proc.stderr.readline()
+        time.sleep(0.5)                          # into the blocking wait (it polls the stop every 0.2 s)
+        proc.send_signal(signal.SIGINT)
+        rc = proc.wait(30)                       # hang guard only: the first-frame timeout is 60 s
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.stderr.close()
+    assert rc == 130
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["status"] == "interrupted" and m["rows"] == 0

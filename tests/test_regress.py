@@ -12,6 +12,7 @@ import pytest
 from odrc.cli import main
 from odrc.errors import ConfigError
 from odrc.regress.baselines import BaselineError, baseline_path, load_baseline, parse_baseline
+from odrc.controllers.registry import REGISTRY
 from odrc.regress.cases import select_cases
 from odrc.regress.judge import DEFAULT_RULES, UNKNOWN_NUMERIC_RULE, Rule, compare, judge, rule_for
 from odrc.regress.report import format_report, summary
@@ -34,7 +35,11 @@ def test_suite_passes_on_main():
     # Every shipped scenario is in the suite, the closed-loop ones with all three controllers.
     keys = {c.key for c in cases}
     assert {"moderate__odrc", "moderate__lqr", "moderate__pid", "zigzag10__zigzag10"} <= keys
-    assert len(cases) == len(list(BASELINES.glob("*__*.json")))
+    # Baselines of external pilots (ardupilot: firmware) run only when the command line offers
+    # them (tests/test_regress_ardupilot.py); odrc alone runs the rest.
+    in_process = [p for p in BASELINES.glob("*__*.json") if p.stem.split("__")[1] in REGISTRY
+                  and REGISTRY[p.stem.split("__")[1]].in_process]
+    assert len(cases) == len(in_process) and "heading-steps__ardupilot" not in keys
     outcome = run_regression(cases, BASELINES, workers=2)
     assert outcome.exit_code == 0, _failures_text(outcome)
     # On the machine that wrote the baselines every judged value comes back identical.

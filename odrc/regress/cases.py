@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 from ..controllers.registry import CLOSED_LOOP_NAMES, is_manoeuvre, names
 from ..errors import ConfigError
@@ -19,7 +19,8 @@ DURATION_S: dict[str, float] = {"heading-steps": 90.0}
 
 
 def select_cases(baseline_dir: str | Path, scenarios: Sequence[str] | None = None,
-                 controllers: Sequence[str] | None = None, all_shipped: bool = False) -> list[Case]:
+                 controllers: Sequence[str] | None = None, all_shipped: bool = False,
+                 runners: Mapping[str, Callable[..., Any]] | None = None) -> list[Case]:
     """The cases to run.
 
     Without ``scenarios``: the cases that have a baseline in ``baseline_dir`` (the committed
@@ -27,12 +28,19 @@ def select_cases(baseline_dir: str | Path, scenarios: Sequence[str] | None = Non
     scenario runs with each of ``controllers`` (default :data:`DEFAULT_CONTROLLERS`), except
     a manoeuvre scenario (``run.controller`` a manoeuvre of the registry), which runs with its
     own manoeuvre alone.  A case with a baseline takes its seed and duration from it.
+
+    ``runners`` are the external pilots the command line can run (``{name: run_case}`` of
+    :func:`odrc.cli_common.case_runners`, e.g. ``ardupilot``): accepted in ``controllers``.
+    Their committed baselines run only when they are asked for (``--controllers ardupilot``):
+    they need the firmware, which the default suite does not.
     """
+    runners = dict(runners or {})
+    accepted = CLOSED_LOOP_NAMES + tuple(n for n in runners if n not in CLOSED_LOOP_NAMES)
     wanted = tuple(controllers) if controllers else DEFAULT_CONTROLLERS
     for c in wanted:
-        if c not in CLOSED_LOOP_NAMES:
+        if c not in accepted:
             raise ConfigError(f"--controllers: {c!r} is not a closed-loop controller; expected names from "
-                              f"{', '.join(CLOSED_LOOP_NAMES)}")
+                              f"{', '.join(accepted)}")
     existing = {p.stem: p for p in sorted(Path(baseline_dir).glob("*__*.json"))} if Path(baseline_dir).is_dir() else {}
     if scenarios:
         scenario_names = list(scenarios)
@@ -53,5 +61,5 @@ def select_cases(baseline_dir: str | Path, scenarios: Sequence[str] | None = Non
             if key in existing:
                 b = load_baseline(existing[key])
                 seed, duration = b["seed"], b["duration_s"]
-            cases.append(Case(sc, c, seed, duration))
+            cases.append(Case(sc, c, seed, duration, runners.get(c)))
     return cases

@@ -18,7 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from ..controllers.registry import is_manoeuvre
+from ..controllers.registry import REGISTRY, is_manoeuvre
 
 DIRECTIONS: tuple[str, ...] = ("lower", "higher", "equal", "record")
 #: Verdicts that make a case fail.
@@ -56,7 +56,31 @@ DEFAULT_RULES: dict[str, Rule] = {
     "controller": Rule("equal"), "seed": Rule("equal"),
     # Machine-dependent: recorded, never judged.
     "wall_s": Rule("record"), "rtf": Rule("record"), "controller_wall_s_mean": Rule("record"),
+    "startup_wall_s": Rule("record"),
+    # External firmware (ardupilot): its start-up before t = 0 in simulated seconds is decided
+    # by its EKF in lockstep (the same in every run measured); lockstep faults (repeated,
+    # skipped, malformed frames) must stay at zero.
+    "startup_s": Rule("equal", rel_tol=1e-9), "lockstep_faults": Rule("lower"),
     "controller_wall_s_p99": Rule("record"), "controller_wall_s_max": Rule("record"),
+}
+#: An external firmware (``ardupilot``) in lockstep repeats its run to the bit most of the
+#: time, but not always: five runs of each of heading-steps and moderate (seed 11, shipped
+#: parameters, serial and two at once) gave two outcomes each, which differ by 0.3 % (heading-
+#: steps) and 2.0 % (moderate) in J, up to 0.13 % in max |psi_e|, 0.06 % in rms psi_e, IAE
+#: and the rudder metrics, and 0.07 points of saturation; the start-up length and the frame
+#: counts were identical.  The two outcomes part during the start-up (ArduPilot's steering
+#: and yaw estimate already differ in the first row at t = 0), and the client saw the EKF's
+#: "using GPS" report at 41.3 s in one run and 41.7 s in another: MAVLink runs over TCP beside
+#: the lockstep, not in it, so when ArduPilot's reports reach the client, and so the frame on
+#: which its mode and arm commands land, depends on the host's load.  These tolerances are 2.5-8x that spread, still far below what a
+#: change of gains does (retuning moved J by 25 % and rms psi_e by 4 % on heading-steps).
+FIRMWARE_RULES: dict[str, Rule] = {
+    "J": Rule("lower", rel_tol=0.05, abs_tol=1e-6),
+    "rms_psi_e": Rule("lower", rel_tol=0.005, abs_tol=1e-6), "max_abs_psi_e": Rule("lower", rel_tol=0.01, abs_tol=1e-6),
+    "iae_psi_e": Rule("lower", rel_tol=0.005, abs_tol=1e-6), "rms_rudder": Rule("lower", rel_tol=0.005, abs_tol=1e-6),
+    "rms_rudder_rate": Rule("lower", rel_tol=0.005, abs_tol=1e-6),
+    "saturated_fraction": Rule("lower", abs_tol=5e-3),
+    "settling_time_s": Rule("lower", rel_tol=0.05, abs_tol=2.0),
 }
 #: A numeric metric nobody has classified yet is judged two-sided, like a tracking metric.
 UNKNOWN_NUMERIC_RULE = Rule("equal", rel_tol=1e-3, abs_tol=1e-6)
@@ -68,8 +92,11 @@ def is_number(v: Any) -> bool:
 
 
 def rule_for(name: str, value: Any, controller: str) -> Rule:
-    """The default rule of a metric; every judged metric of a manoeuvre is two-sided."""
-    rule = DEFAULT_RULES.get(name)
+    """The default rule of a metric; every judged metric of a manoeuvre is two-sided; an
+    external pilot's tracking metrics take :data:`FIRMWARE_RULES`."""
+    spec = REGISTRY.get(controller)
+    rule = FIRMWARE_RULES.get(name) if spec is not None and not spec.in_process else None
+    rule = rule or DEFAULT_RULES.get(name)
     if rule is None:
         rule = UNKNOWN_NUMERIC_RULE if is_number(value) else Rule("equal")
     if is_manoeuvre(controller) and rule.direction in ("lower", "higher"):

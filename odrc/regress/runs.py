@@ -7,7 +7,7 @@ import time
 import traceback
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Any, Callable, Sequence
 
 from ..process_pool import default_workers, process_pool
 from ..scenario import Scenario
@@ -22,12 +22,20 @@ PRELOAD = ("odrc.regress.runs",)
 
 @dataclass(frozen=True)
 class Case:
-    """One run of the suite: a scenario (already loaded), a controller, a seed and a duration."""
+    """One run of the suite: a scenario (already loaded), a controller, a seed and a duration.
+
+    ``runner`` runs an external pilot (the ``run_case`` of its
+    :class:`~odrc.cli_common.PeerPilot`, handed over by the command line: odrc never imports
+    the package that talks to it); None for an in-process controller
+    (:func:`odrc.runner.run_scenario`).  A module-level function, so a case pickles by reference
+    into a worker process, where the call starts its own instance of the external program.
+    """
 
     scenario: Scenario
     controller: str
     seed: int = DEFAULT_SEED
     duration_s: float = DEFAULT_DURATION_S
+    runner: Callable[..., Any] | None = None
 
     @property
     def key(self) -> str:
@@ -55,22 +63,37 @@ def run_case(case: Case, out_dir: str | Path | None = None) -> CaseResult:
     case does not stop the others.  ``out_dir`` keeps the run's files; default a temporary
     folder that is removed.
     """
-    from ..runner import run_scenario
-
     t0 = time.monotonic()
     try:
         if out_dir is None:
             with tempfile.TemporaryDirectory(prefix="odrc-regress-") as tmp:
-                res = run_scenario(case.scenario, controller=case.controller, duration_s=case.duration_s,
-                                   seed=case.seed, out_dir=tmp, plots=False, progress=False)
+                res = run_one(case.scenario, case.controller, case.runner, duration_s=case.duration_s,
+                              seed=case.seed, out_dir=tmp)
         else:
-            res = run_scenario(case.scenario, controller=case.controller, duration_s=case.duration_s,
-                               seed=case.seed, out_dir=out_dir, plots=False, progress=False)
+            res = run_one(case.scenario, case.controller, case.runner, duration_s=case.duration_s,
+                          seed=case.seed, out_dir=out_dir)
     except Exception as exc:  # noqa: BLE001 - reported per case, the suite goes on
         last = traceback.extract_tb(exc.__traceback__)[-1]
         where = f" ({Path(last.filename).name}:{last.lineno})"
         return CaseResult(case, None, f"{type(exc).__name__}: {exc}{where}", time.monotonic() - t0)
-    return CaseResult(case, dict(res.metrics), None, time.monotonic() - t0)
+    return CaseResult(case, scalar_metrics(res.metrics), None, time.monotonic() - t0)
+
+
+def run_one(scenario: Scenario, controller: str, runner: Callable[..., Any] | None, **kw: Any):
+    """One headless run (no figures, no progress) of an in-process controller, or of an
+    external pilot through its ``runner`` (see :class:`Case`)."""
+    if runner is None:
+        from ..runner import run_scenario
+
+        return run_scenario(scenario, controller=controller, plots=False, progress=False, **kw)
+    return runner(scenario, plots=False, progress=False, **kw)
+
+
+def scalar_metrics(metrics: dict) -> dict:
+    """The metrics a baseline can hold: numbers, strings and None.  An external pilot's
+    nested summaries (paths of its run folder, its CPU, its link's byte counts) are left out;
+    what of them is worth judging it reports as top-level numbers (e.g. ``lockstep_faults``)."""
+    return {k: v for k, v in metrics.items() if v is None or isinstance(v, (int, float, str))}
 
 
 def _run_case_kept(args: tuple[Case, str | None]) -> CaseResult:

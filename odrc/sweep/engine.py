@@ -111,12 +111,14 @@ class SweepOutcome:
 
 def run_sweep(grid: Grid, base, out_csv: str | Path, *, backend: str = "local", workers: int = 1,
               address: str | None = None, resume: bool = False, overwrite: bool = False,
-              retry_errors: bool = False, progress: bool = True, stream: TextIO | None = None) -> SweepOutcome:
+              retry_errors: bool = False, progress: bool = True, stream: TextIO | None = None,
+              runners: dict | None = None) -> SweepOutcome:
     """Run every point of ``grid`` on ``base`` (a loaded Scenario) not yet in ``out_csv``.
 
     Each finished run is one row of ``out_csv`` (:data:`~odrc.sweep.point.COLUMNS`), written
     and flushed when it arrives.  See :class:`~odrc.sweep.results.ResultsFile` for
-    ``resume``, ``overwrite`` and ``retry_errors``.
+    ``resume``, ``overwrite`` and ``retry_errors``.  ``runners``: the external pilots by name
+    (:func:`~odrc.sweep.point.run_point`).
     """
     from ..stop import Terminated, signals_raise
 
@@ -131,7 +133,7 @@ def run_sweep(grid: Grid, base, out_csv: str | Path, *, backend: str = "local", 
         with signals_raise():
             try:
                 with be:
-                    for row in be.map_unordered(functools.partial(run_point, base=base), todo):
+                    for row in be.map_unordered(functools.partial(run_point, base=base, runners=runners or None), todo):
                         if row.get("status") not in FINAL_STATUSES:
                             continue  # a worker's run was interrupted: not a result
                         results.append(row)

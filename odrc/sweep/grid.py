@@ -121,12 +121,16 @@ class Grid:
     current_m_s: tuple[float, ...]
     current_dir_deg: tuple[float, ...]
     seeds: tuple[int, ...]
+    #: External pilots accepted besides the in-process controllers (those the command line
+    #: can run, :func:`odrc.cli_common.case_runners`).
+    external: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
+        accepted = CLOSED_LOOP_NAMES + tuple(n for n in self.external if n not in CLOSED_LOOP_NAMES)
         for c in self.controllers:
-            if c not in CLOSED_LOOP_NAMES:
+            if c not in accepted:
                 raise ConfigError(f"--controllers: {c!r} is not accepted; expected names from "
-                                  f"{', '.join(CLOSED_LOOP_NAMES)}")
+                                  f"{', '.join(accepted)}")
         if not self.controllers:
             raise ConfigError("--controllers: empty; expected at least one controller")
         if not (math.isfinite(self.duration_s) and self.duration_s > 0):
@@ -144,7 +148,7 @@ class Grid:
 
 def grid_from_options(scenario, *, controllers: Sequence[str], duration_s: float, hs: str | None = None,
                       wave_dir: str | None = None, current: str | None = None, current_dir: str | None = None,
-                      seeds: int = 1, seed_base: int = 0) -> Grid:
+                      seeds: int = 1, seed_base: int = 0, external: Sequence[str] = ()) -> Grid:
     """A :class:`Grid` from command-line texts; an option left out takes the scenario's value.
 
     ``scenario`` is a loaded :class:`~odrc.scenario.Scenario`.  Refuses a wave height sweep on
@@ -167,4 +171,4 @@ def grid_from_options(scenario, *, controllers: Sequence[str], duration_s: float
     parse_count("--seeds", seeds)
     parse_count("--seed-base", seed_base, 0, 2**31 - 200_000)
     return Grid(scenario.name, float(duration_s), tuple(controllers), hs_v, wd_v, cu_v, cd_v,
-                tuple(range(seed_base, seed_base + seeds)))
+                tuple(range(seed_base, seed_base + seeds)), tuple(external))

@@ -12,7 +12,7 @@ import json
 import math
 import tempfile
 import time
-from typing import Any
+from typing import Any, Callable, Mapping
 
 from ..metrics import TRACKING_KEYS
 from .grid import RunSpec, wrap_deg
@@ -57,22 +57,24 @@ def metrics_row(spec: RunSpec, metrics: dict[str, Any]) -> dict[str, Any]:
     return row
 
 
-def run_point(spec: RunSpec, base) -> dict[str, Any]:
+def run_point(spec: RunSpec, base, runners: Mapping[str, Callable[..., Any]] | None = None) -> dict[str, Any]:
     """Run one point of a sweep headless (no files kept) and return its CSV row.
 
-    ``base`` is the loaded base :class:`~odrc.scenario.Scenario`.  Deterministic: the same
+    ``base`` is the loaded base :class:`~odrc.scenario.Scenario`; ``runners`` the external
+    pilots by name (``run_case`` of :class:`odrc.cli_common.PeerPilot`; each call starts its
+    own firmware instance on ports of its own, so parallel workers share nothing).  Deterministic: the same
     spec gives the same row, bit for bit, on one machine, whichever process runs it (only
     :data:`TIMING_COLUMNS` differ).
     """
-    from ..runner import run_scenario
+    from ..regress.runs import run_one, scalar_metrics
 
     t0 = time.monotonic()
     try:
         sc = scenario_for(spec, base)
         with tempfile.TemporaryDirectory(prefix="odrc-sweep-") as tmp:
-            res = run_scenario(sc, controller=spec.controller, duration_s=spec.duration_s, seed=spec.seed,
-                               out_dir=tmp, plots=False, progress=False)
-        return metrics_row(spec, res.metrics)
+            res = run_one(sc, spec.controller, (runners or {}).get(spec.controller), duration_s=spec.duration_s,
+                          seed=spec.seed, out_dir=tmp)
+        return metrics_row(spec, scalar_metrics(res.metrics))
     except Exception as exc:  # noqa: BLE001 - a failed point is a row, the sweep goes on
         return metrics_row(spec, {"status": "error", "message": f"{type(exc).__name__}: {exc}",
                                   "wall_s": time.monotonic() - t0})

@@ -455,9 +455,18 @@ MAVLINK_PILOT = PeerPilot("mavlink", "our autopilot in a second process over MAV
                           _add_mavlink_run_options, _run_mavlink_from_args)
 
 
+def _add_firmware_option(p: argparse.ArgumentParser) -> None:
+    """``--firmware``, one option for every firmware pilot (the one that runs reads it)."""
+    try:
+        p.add_argument("--firmware", metavar="PATH", default=None,
+                       help="with --controller ardupilot: the ardurover binary (default: $ODRC_ARDUPILOT_ROVER); "
+                            "with --controller px4: PX4's SITL build folder, bin/px4 and etc/ (default: $ODRC_PX4_DIR)")
+    except argparse.ArgumentError:
+        pass        # the other firmware pilot has added it to this parser
+
+
 def _add_ardupilot_run_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--firmware", metavar="PATH", default=None,
-                   help="with --controller ardupilot: the ardurover binary (default: $ODRC_ARDUPILOT_ROVER)")
+    _add_firmware_option(p)
 
 
 def _run_ardupilot_from_args(sc, args: argparse.Namespace):
@@ -481,14 +490,7 @@ ARDUPILOT_PILOT = PeerPilot("ardupilot", "ArduPilot Rover SITL (ardurover) in GU
 
 
 def _add_px4_run_options(p: argparse.ArgumentParser) -> None:
-    # --firmware is shared with --controller ardupilot (one option, read by whichever pilot runs)
-    if "--firmware" in p._option_string_actions:
-        act = p._option_string_actions["--firmware"]
-        act.help = (act.help or "") + "; with --controller px4: PX4's SITL build folder, bin/px4 and etc/ " \
-                                      "(default: $ODRC_PX4_DIR)"
-    else:
-        p.add_argument("--firmware", metavar="PATH", default=None,
-                       help="with --controller px4: PX4's SITL build folder, bin/px4 and etc/ (default: $ODRC_PX4_DIR)")
+    _add_firmware_option(p)
     p.add_argument("--px4-ulog", choices=("on", "off"), default="on",
                    help="with --controller px4: PX4's own ULog in <out>/px4/work/log (on, default) or SDLOG_MODE -1")
 
@@ -501,9 +503,17 @@ def _run_px4_from_args(sc, args: argparse.Namespace):
                    ulog=getattr(args, "px4_ulog", "on") == "on")
 
 
+def _run_px4_case(sc, **kw):
+    """``odrc compare / regress / sweep`` runs of px4 (module level: pickled by reference into
+    their worker processes; each call starts its own PX4 instance and ports; no ULog)."""
+    from .px4_source import run_px4
+
+    return run_px4(sc, ulog=False, **kw)
+
+
 #: ``odrc run --controller px4``: PX4 SITL as a child process in Offboard (PX4's simulator protocol).
 PX4_PILOT = PeerPilot("px4", "PX4 SITL (bin/px4, Ackermann rover stack) in Offboard, started as a child process",
-                      _add_px4_run_options, _run_px4_from_args)
+                      _add_px4_run_options, _run_px4_from_args, run_case=_run_px4_case)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

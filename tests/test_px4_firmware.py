@@ -241,3 +241,21 @@ def test_px4_killed_mid_run_ends_it_with_a_reason_and_keeps_every_row(tmp_path):
     assert result.metrics["rows"] == rows["t"].size >= 50
     assert 0.0 < result.metrics["sim_s"] < 200.0
     assert "signal 9" in result.metrics["px4"]["firmware"]["exit"]
+
+
+def test_odrc_compare_runs_px4_beside_an_in_process_controller(tmp_path, capsys):
+    """px4 in ``odrc compare`` (the CLI's peer runner): a px4 row beside pid on the same sea."""
+    build = _build()
+    from odrc.cli import main
+
+    assert main(["compare", "--scenarios", "calm", "--controllers", "pid,px4", "--duration", "10",
+                 "--out", str(tmp_path)]) == 0
+    table = [line for line in capsys.readouterr().out.splitlines() if line.startswith("calm")]
+    assert [row.split()[1] for row in table] == ["pid", "px4"]
+    import json
+
+    m = json.loads((tmp_path / "calm-px4" / "metrics.json").read_text())
+    assert m["status"] == "completed" and m["sim_s"] == pytest.approx(10.0) and m["startup_s"] > 1.0
+    fw = m["px4"]["firmware"]
+    assert fw["ulogs"] == [] and fw["ulog"].startswith("off")          # compare runs PX4 without its ULog
+    assert m["px4"]["offboard"]["armed"] and str(build) in str(fw["build"])

@@ -12,7 +12,7 @@ import os
 import sys
 from typing import Sequence
 
-from .cli_common import PeerPilot, add_scenario_argument, case_runners, check_duration
+from .cli_common import PeerPilot, add_scenario_argument, case_runners, check_duration, parse_list
 from .controllers.registry import IN_PROCESS_NAMES, REGISTRY
 from .errors import ConfigError
 
@@ -84,12 +84,9 @@ def _compare(args: argparse.Namespace) -> int:
 
     runners = getattr(args, "runners", None) or {}
     accepted = IN_PROCESS_NAMES + tuple(n for n in runners if n not in IN_PROCESS_NAMES)
-    controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
-    bad = [c for c in controllers if c not in accepted]
-    if bad:
-        raise ConfigError(f"--controllers: {bad[0]!r} is not one of {', '.join(accepted)}")
+    controllers = parse_list("--controllers", args.controllers, accepted)
     check_duration("--duration", args.duration)
-    rows = compare([s.strip() for s in args.scenarios.split(",") if s.strip()], controllers,
+    rows = compare(parse_list("--scenarios", args.scenarios), controllers,
                    duration_s=args.duration, seed=args.seed, out_dir=args.out, runners=runners)
     print(format_table(rows, markdown=args.markdown))
     return 0

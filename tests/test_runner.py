@@ -159,7 +159,7 @@ def test_compare_runs_every_pair_on_the_same_sea(tmp_path):
     np.testing.assert_array_equal(a["wave_d"][:1], b["wave_d"][:1])      # same sea at t = 0
     assert not np.array_equal(a["rudder_cmd"], b["rudder_cmd"])          # different controllers
     bad = odrc("compare", "--controllers", "odrc,bogus")
-    assert bad.returncode == 2 and "'bogus' is not one of" in bad.stderr
+    assert bad.returncode == 2 and "'bogus' is not accepted; expected names from" in bad.stderr
 
 
 def test_error_integral_is_continuous_across_pi():

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import tempfile
 import time
 import traceback
@@ -65,13 +66,11 @@ def run_case(case: Case, out_dir: str | Path | None = None) -> CaseResult:
     """
     t0 = time.monotonic()
     try:
-        if out_dir is None:
-            with tempfile.TemporaryDirectory(prefix="odrc-regress-") as tmp:
-                res = run_one(case.scenario, case.controller, case.runner, duration_s=case.duration_s,
-                              seed=case.seed, out_dir=tmp)
-        else:
+        folder = (tempfile.TemporaryDirectory(prefix="odrc-regress-") if out_dir is None
+                  else contextlib.nullcontext(out_dir))
+        with folder as where:
             res = run_one(case.scenario, case.controller, case.runner, duration_s=case.duration_s,
-                          seed=case.seed, out_dir=out_dir)
+                          seed=case.seed, out_dir=where)
     except Exception as exc:  # noqa: BLE001 - reported per case, the suite goes on
         last = traceback.extract_tb(exc.__traceback__)[-1]
         where = f" ({Path(last.filename).name}:{last.lineno})"

@@ -20,22 +20,20 @@ The binary is found from an explicit path or the environment variable
 * working directory = the run folder (``eeprom.bin``, ``logs/``, ``terrain/`` land there),
   stdout / stderr to ``ardurover.out`` / ``ardurover.err`` in it.
 
-:meth:`ArduRover.stop` sends SIGTERM to the process group, then SIGKILL after a bound.
+:meth:`ArduRover.stop` sends SIGTERM to the process group, then SIGKILL after a bound
+(:class:`hil.child_process.FirmwareProcess`).
 """
 
 from __future__ import annotations
 
-import fcntl
 import os
-import signal
-import subprocess
-import tempfile
-import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 from odrc.errors import ConfigError, check_range
+
+from .child_process import FirmwareProcess, InstanceLock
+from .child_process import claim_instance as claim_lock
 
 ENV_VAR = "ODRC_ARDUPILOT_ROVER"
 #: The project's own boat parameters (package data).
@@ -81,33 +79,9 @@ def rover_defaults_for(binary: Path) -> Path | None:
     return None
 
 
-class InstanceLock:
-    """An exclusive ``flock`` on ``odrc-ardurover-<N>.lock`` in the temp folder."""
-
-    def __init__(self, n: int, fh) -> None:
-        self.n, self._fh = n, fh
-
-    def release(self) -> None:
-        if self._fh is not None:
-            try:
-                fcntl.flock(self._fh, fcntl.LOCK_UN)
-            finally:
-                self._fh.close()
-                self._fh = None
-
-
 def claim_instance(first: int = 0) -> InstanceLock:
-    """The lowest instance number >= ``first`` that no other odrc run holds."""
-    folder = Path(tempfile.gettempdir())
-    for n in range(first, MAX_INSTANCE):
-        fh = open(folder / f"odrc-ardurover-{n}.lock", "a+")
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            fh.close()
-            continue
-        return InstanceLock(n, fh)
-    raise ConfigError(f"ardurover instance: all of {first}..{MAX_INSTANCE - 1} are in use by other runs")
+    """The lowest ardurover instance number >= ``first`` that no other odrc run holds."""
+    return claim_lock("ardurover", MAX_INSTANCE, first)
 
 
 @dataclass(frozen=True)
@@ -129,8 +103,14 @@ class Home:
         return f"{self.lat_deg:.7f},{self.lon_deg:.7f},{self.alt_m:.2f},{self.heading_deg % 360.0:.1f}"
 
 
-class ArduRover:
+class ArduRover(FirmwareProcess):
     """One ``ardurover`` child process (module docstring).
+
+    :meth:`stop` (:class:`hil.child_process.FirmwareProcess`): ardurover acts on SIGTERM
+    between two JSON frames only: while its physics answers it exits cleanly (code 0) within
+    a few frames, but blocked in its receive loop it never does (measured), so the caller
+    passes ``keep_alive`` (:meth:`hil.ardupilot_json.ArduPilotJson.keep_alive`) to keep the
+    frames going meanwhile.
 
     Parameters
     ----------
@@ -169,9 +149,6 @@ class ArduRover:
             if "," in str(p):
                 raise ConfigError(f"defaults file {str(p)!r}: a path with a comma cannot be passed to --defaults")
         self.defaults = tuple(defaults)
-        self.proc: subprocess.Popen | None = None
-        self.instance: InstanceLock | None = None
-        self.started_at: float | None = None
 
     def command(self, instance: int) -> list[str]:
         """The command line for instance ``instance``."""
@@ -180,6 +157,9 @@ class ArduRover:
                 "--defaults", ",".join(str(p) for p in self.defaults), "-w",
                 "--sim-port-out", str(self.json_port),
                 "--serial0", f"tcpclient:127.0.0.1:{self.mavlink_port}"]
+
+    name = "ardurover"
+    console_label = "stderr line"
 
     @property
     def stdout_path(self) -> Path:
@@ -197,76 +177,10 @@ class ArduRover:
         self.instance = claim_instance()
         cmd = self.command(self.instance.n)
         (self.run_dir / "ardurover.cmd").write_text(" ".join(cmd) + "\n")
-        out = open(self.stdout_path, "wb")
-        err = open(self.stderr_path, "wb")
         try:
-            self.proc = subprocess.Popen(cmd, cwd=self.run_dir, stdin=subprocess.DEVNULL, stdout=out, stderr=err,
-                                         start_new_session=True)
-        except OSError as exc:
+            self.spawn(cmd, cwd=self.run_dir, what=str(self.binary))
+        except ConfigError:
             self.instance.release()
             self.instance = None
-            raise ConfigError(f"ardurover = {str(self.binary)!r}: cannot start ({exc.strerror})") from None
-        finally:
-            out.close()
-            err.close()
-        self.started_at = time.monotonic()
+            raise
         return self
-
-    @property
-    def pid(self) -> int | None:
-        return None if self.proc is None else self.proc.pid
-
-    def exit_reason(self) -> str | None:
-        """None while running; otherwise why it is not (exit code or signal, last stderr line)."""
-        if self.proc is None:
-            return "not started"
-        code = self.proc.poll()
-        if code is None:
-            return None
-        how = f"killed by signal {-code}" if code < 0 else f"exited with code {code}"
-        tail = ""
-        try:
-            lines = [ln for ln in self.stderr_path.read_text(errors="replace").splitlines() if ln.strip()]
-            if lines:
-                tail = f" (last stderr line: {lines[-1][:200]})"
-        except OSError:
-            pass
-        return f"ardurover {how}{tail}"
-
-    def stop(self, timeout_s: float = 2.0, keep_alive: Callable[[], object] | None = None) -> int | None:
-        """SIGTERM to the process group, SIGKILL after ``timeout_s``; returns the exit code.
-
-        ardurover acts on SIGTERM between two JSON frames only: while its physics answers it
-        exits cleanly (code 0) within a few frames, but blocked in its receive loop it never
-        does (measured).  ``keep_alive`` is called repeatedly meanwhile to keep the frames
-        going (:meth:`hil.ardupilot_json.ArduPilotJson.keep_alive`).
-        """
-        proc = self.proc
-        try:
-            if proc is None:
-                return None
-            if proc.poll() is None:
-                for sig, wait in ((signal.SIGTERM, timeout_s), (signal.SIGKILL, 5.0)):
-                    try:
-                        os.killpg(proc.pid, sig)
-                    except ProcessLookupError:
-                        break
-                    deadline = time.monotonic() + wait
-                    while proc.poll() is None and time.monotonic() < deadline:
-                        if keep_alive is not None and sig == signal.SIGTERM:
-                            keep_alive()
-                        else:
-                            time.sleep(0.02)
-                    if proc.poll() is not None:
-                        break
-            return proc.poll()
-        finally:
-            if self.instance is not None:
-                self.instance.release()
-                self.instance = None
-
-    def __enter__(self) -> "ArduRover":
-        return self.start()
-
-    def __exit__(self, *exc) -> None:
-        self.stop()

@@ -25,17 +25,16 @@ to the process group, SIGKILL after a bound.
 
 from __future__ import annotations
 
-import fcntl
 import os
 import re
 import shutil
-import signal
-import subprocess
-import tempfile
-import time
 from pathlib import Path
+from typing import Callable
 
 from odrc.errors import ConfigError
+
+from .child_process import FirmwareProcess, InstanceLock
+from .child_process import claim_instance as claim_lock
 
 ENV_VAR = "ODRC_PX4_DIR"
 #: The project's own airframe (package data; a PX4 start-up script fragment).
@@ -80,37 +79,10 @@ def find_px4(path: str | os.PathLike | None = None) -> Path:
     return p.resolve()
 
 
-class InstanceLock:
-    """An exclusive ``flock`` on ``odrc-px4-<N>.lock`` in the temp folder."""
-
-    def __init__(self, n: int, fh) -> None:
-        self.n, self._fh = n, fh
-
-    def release(self) -> None:
-        if self._fh is not None:
-            try:
-                fcntl.flock(self._fh, fcntl.LOCK_UN)
-            finally:
-                self._fh.close()
-                self._fh = None
-
-
-def claim_instance(first: int = 0, usable=None) -> InstanceLock:
-    """The lowest instance number >= ``first`` that no other odrc run holds and for which
-    ``usable(n)`` (if given) is true."""
-    folder = Path(tempfile.gettempdir())
-    for n in range(first, MAX_INSTANCE):
-        fh = open(folder / f"odrc-px4-{n}.lock", "a+")
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            fh.close()
-            continue
-        lock = InstanceLock(n, fh)
-        if usable is None or usable(n):
-            return lock
-        lock.release()
-    raise ConfigError(f"px4 instance: all of {first}..{MAX_INSTANCE - 1} are in use (lock or TCP port 4560+N)")
+def claim_instance(first: int = 0, usable: Callable[[int], bool] | None = None) -> InstanceLock:
+    """The lowest PX4 instance number >= ``first`` that no other odrc run holds and for which
+    ``usable(n)`` (if given) is true (its TCP port 4560 + N free, say)."""
+    return claim_lock("px4", MAX_INSTANCE, first, usable)
 
 
 def _param_line(name: str, value) -> str:
@@ -121,7 +93,7 @@ def _param_line(name: str, value) -> str:
     return f"param set-default {name} {value:g}" if isinstance(value, float) else f"param set-default {name} {value}"
 
 
-class Px4Sitl:
+class Px4Sitl(FirmwareProcess):
     """One PX4 SITL child process (module docstring).
 
     Parameters
@@ -142,8 +114,6 @@ class Px4Sitl:
         self.ulog = bool(ulog)
         self.extra_lines = [_param_line("SDLOG_MODE", 0 if self.ulog else -1)]
         self.extra_lines += [_param_line(k, v) for k, v in (extra_params or {}).items()]
-        self.proc: subprocess.Popen | None = None
-        self.started_at: float | None = None
 
     @property
     def sim_port(self) -> int:
@@ -160,6 +130,12 @@ class Px4Sitl:
     @property
     def log_dir(self) -> Path:
         return self.work_dir / "log"
+
+    name = "px4"
+    stop_timeout_s = 5.0
+
+    def console_paths(self):
+        return (self.stderr_path, self.stdout_path)
 
     @property
     def stdout_path(self) -> Path:
@@ -214,42 +190,9 @@ class Px4Sitl:
         env.pop("PX4_SIM_MODEL", None)
         (self.run_dir / "px4.cmd").write_text(f"PX4_SYS_AUTOSTART={AIRFRAME_ID} PX4_SIMULATOR=mavlink "
                                               f"PX4_SIM_HOST_ADDR=127.0.0.1 " + " ".join(cmd) + "\n")
-        out = open(self.stdout_path, "wb")
-        err = open(self.stderr_path, "wb")
-        try:
-            self.proc = subprocess.Popen(cmd, cwd=self.work_dir, env=env, stdin=subprocess.DEVNULL, stdout=out,
-                                         stderr=err, start_new_session=True)
-        except OSError as exc:
-            raise ConfigError(f"px4 = {str(self.build / 'bin' / 'px4')!r}: cannot start ({exc.strerror})") from None
-        finally:
-            out.close()
-            err.close()
-        self.started_at = time.monotonic()
+        self.spawn(cmd, cwd=self.work_dir, env=env, what=str(self.build / "bin" / "px4"))
         (self.run_dir / "px4.pid").write_text(f"{self.proc.pid}\n")
         return self
-
-    @property
-    def pid(self) -> int | None:
-        return None if self.proc is None else self.proc.pid
-
-    def exit_reason(self) -> str | None:
-        """None while running; otherwise why it is not (exit code or signal, last console line)."""
-        if self.proc is None:
-            return "not started"
-        code = self.proc.poll()
-        if code is None:
-            return None
-        how = f"killed by signal {-code}" if code < 0 else f"exited with code {code}"
-        tail = ""
-        for path in (self.stderr_path, self.stdout_path):
-            try:
-                lines = [ln for ln in path.read_text(errors="replace").splitlines() if ln.strip()]
-            except OSError:
-                continue
-            if lines:
-                tail = f" (last console line: {lines[-1][:200]})"
-                break
-        return f"px4 {how}{tail}"
 
     def cpu_s(self) -> float | None:
         """CPU seconds (user + system, all threads) PX4 has used so far; None once it exited."""
@@ -266,30 +209,3 @@ class Px4Sitl:
         if not self.log_dir.is_dir():
             return []
         return sorted(str(p) for p in self.log_dir.rglob("*.ulg"))
-
-    def stop(self, timeout_s: float = 5.0) -> int | None:
-        """SIGTERM to the process group, SIGKILL after ``timeout_s``; returns the exit code."""
-        proc = self.proc
-        try:
-            if proc is None:
-                return None
-            if proc.poll() is None:
-                for sig, wait in ((signal.SIGTERM, timeout_s), (signal.SIGKILL, 5.0)):
-                    try:
-                        os.killpg(proc.pid, sig)
-                    except ProcessLookupError:
-                        break
-                    try:
-                        proc.wait(timeout=wait)
-                        break
-                    except subprocess.TimeoutExpired:
-                        continue
-            try:                                   # anything left in its group (module helpers)
-                os.killpg(proc.pid, signal.SIGKILL)
-            except (ProcessLookupError, PermissionError):
-                pass
-            return proc.poll()
-        finally:
-            if self.instance is not None:
-                self.instance.release()
-                self.instance = None

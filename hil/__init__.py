@@ -14,4 +14,13 @@ Modules
 ``hil.link``       the MAVLink link over our own sockets: counters, signing, .tlog
 ``hil.placement``  one CPU for the bridge and our autopilot in strict lockstep
 ``hil.testing``    test doubles: a fake PX4, a raw client, a bridge thread
+``hil.px4_firmware``, ``hil.px4_source``  PX4 SITL as a child process, and as a rudder source
+                   (``odrc run --controller px4``)
+``hil.ardupilot_json``  ArduPilot's SITL JSON backend (servo packets in, state out, lockstep)
+``hil.ardupilot_gcs``   the GUIDED client of ArduPilot (arm, heading targets)
+``hil.firmware``, ``hil.ardupilot_source``  ArduPilot Rover SITL as a child process, and as a
+                   rudder source (``odrc run --controller ardupilot``, ``odrc hil --protocol
+                   ardupilot-json``)
+``hil.child_process``  what both firmware launchers share: instance locks, the process group,
+                   exit reason, stop
 """

@@ -44,6 +44,16 @@ EXTRA_COLUMNS = ("steering", "throttle", "pwm_steering", "pwm_throttle", "armed"
                  "frame_count")
 
 
+def servo_columns(cmd) -> dict[str, float]:
+    """The log columns of the last servo packet ``cmd`` (a :class:`hil.ardupilot_json.ServoCommand`
+    or None before the first): steering and throttle (-1..1), their PWM (us), frame_count."""
+    nan = math.nan
+    return {"steering": cmd.steering if cmd else 0.0, "throttle": cmd.throttle if cmd else 0.0,
+            "pwm_steering": float(cmd.pwm_steering) if cmd else nan,
+            "pwm_throttle": float(cmd.pwm_throttle) if cmd else nan,
+            "frame_count": float(cmd.frame_count) if cmd else nan}
+
+
 class ArduPilotSource:
     """ArduPilot Rover SITL as a rudder source (module docstring).
 
@@ -172,14 +182,10 @@ class ArduPilotSource:
         return self.startup_s
 
     def row(self, meas: Any) -> tuple[float, dict[str, float]]:
-        cmd = self.proto.last
         att = self.gcs.attitude
         return self.reference(meas.t), {
-            "steering": cmd.steering if cmd else 0.0, "throttle": cmd.throttle if cmd else 0.0,
-            "pwm_steering": float(cmd.pwm_steering) if cmd else math.nan,
-            "pwm_throttle": float(cmd.pwm_throttle) if cmd else math.nan,
-            "armed": float(self.gcs.armed), "guided": float(self.gcs.custom_mode == 15),
-            "ap_yaw": att[2] if att else math.nan, "frame_count": float(cmd.frame_count) if cmd else math.nan}
+            **servo_columns(self.proto.last), "armed": float(self.gcs.armed),
+            "guided": float(self.gcs.custom_mode == 15), "ap_yaw": att[2] if att else math.nan}
 
     def metrics(self, wall_s: float) -> dict[str, Any]:
         """Start-up length, the link's and the client's summaries, where ardurover ran and
@@ -251,13 +257,7 @@ class ArduPilotJsonSource:
         return self.proto.exchange(meas, k)
 
     def row(self, meas: Any) -> tuple[float, dict[str, float]]:
-        cmd = self.proto.last
-        nan = math.nan
-        return self.reference(meas.t), {
-            "steering": cmd.steering if cmd else 0.0, "throttle": cmd.throttle if cmd else 0.0,
-            "pwm_steering": float(cmd.pwm_steering) if cmd else nan,
-            "pwm_throttle": float(cmd.pwm_throttle) if cmd else nan,
-            "frame_count": float(cmd.frame_count) if cmd else nan}
+        return self.reference(meas.t), servo_columns(self.proto.last)
 
     def metrics(self, wall_s: float) -> dict[str, Any]:
         return {"ardupilot": {"json": self.proto.summary() if self.proto else None}}

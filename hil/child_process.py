@@ -26,6 +26,21 @@ from typing import Callable, Sequence
 from odrc.errors import ConfigError
 
 
+def firmware_location(path: str | os.PathLike | None, env_var: str, missing: str) -> tuple[Path, str, str]:
+    """Where a firmware is: ``path`` (from ``--firmware``) if given, else ``$env_var``.
+
+    Returns the path (``~`` expanded), where it came from (``--firmware`` or the variable's
+    name) and the text as given, for the caller's one-line errors; raises
+    :class:`ConfigError` with ``missing`` when neither is set."""
+    src = "--firmware"
+    if path is None:
+        path = os.environ.get(env_var) or None
+        src = env_var
+    if path is None:
+        raise ConfigError(missing)
+    return Path(path).expanduser(), src, str(path)
+
+
 class InstanceLock:
     """An exclusive ``flock`` on one instance number's lock file; :meth:`release` frees it."""
 

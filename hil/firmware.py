@@ -32,7 +32,7 @@ from pathlib import Path
 
 from odrc.errors import ConfigError, check_range
 
-from .child_process import FirmwareProcess, InstanceLock
+from .child_process import FirmwareProcess, InstanceLock, firmware_location
 from .child_process import claim_instance as claim_lock
 
 ENV_VAR = "ODRC_ARDUPILOT_ROVER"
@@ -50,18 +50,12 @@ def find_ardurover(path: str | os.PathLike | None = None) -> Path:
     ConfigError
         Neither is set, or the file is missing or not executable (one line).
     """
-    src = "--firmware"
-    if path is None:
-        path = os.environ.get(ENV_VAR) or None
-        src = ENV_VAR
-    if path is None:
-        raise ConfigError(f"ardurover: no binary given; pass --firmware PATH or set {ENV_VAR} to the path of "
-                          "ArduPilot's SITL binary (build/sitl/bin/ardurover after ./waf rover)")
-    p = Path(path).expanduser()
+    p, src, path = firmware_location(path, ENV_VAR, f"ardurover: no binary given; pass --firmware PATH or set {ENV_VAR} "
+                               "to the path of ArduPilot's SITL binary (build/sitl/bin/ardurover after ./waf rover)")
     if not p.is_file():
-        raise ConfigError(f"{src} = {str(path)!r}: no such file; expected the path of the ardurover SITL binary")
+        raise ConfigError(f"{src} = {path!r}: no such file; expected the path of the ardurover SITL binary")
     if not os.access(p, os.X_OK):
-        raise ConfigError(f"{src} = {str(path)!r}: not executable; expected the path of the ardurover SITL binary")
+        raise ConfigError(f"{src} = {path!r}: not executable; expected the path of the ardurover SITL binary")
     return p.resolve()
 
 

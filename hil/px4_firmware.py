@@ -33,7 +33,7 @@ from typing import Callable
 
 from odrc.errors import ConfigError
 
-from .child_process import FirmwareProcess, InstanceLock
+from .child_process import FirmwareProcess, InstanceLock, firmware_location
 from .child_process import claim_instance as claim_lock
 
 ENV_VAR = "ODRC_PX4_DIR"
@@ -56,26 +56,20 @@ def find_px4(path: str | os.PathLike | None = None) -> Path:
     ConfigError
         Neither is set, or the folder lacks ``bin/px4`` or ``etc/`` (one line).
     """
-    src = "--firmware"
-    if path is None:
-        path = os.environ.get(ENV_VAR) or None
-        src = ENV_VAR
-    if path is None:
-        raise ConfigError(f"px4: no build given; pass --firmware DIR or set {ENV_VAR} to PX4's SITL build folder "
-                          "(build/px4_sitl_default after make px4_sitl: bin/px4 and etc/)")
-    p = Path(path).expanduser()
+    p, src, path = firmware_location(path, ENV_VAR, f"px4: no build given; pass --firmware DIR or set {ENV_VAR} to PX4's "
+                               "SITL build folder (build/px4_sitl_default after make px4_sitl: bin/px4 and etc/)")
     if not p.is_dir():
-        raise ConfigError(f"{src} = {str(path)!r}: no such folder; expected PX4's SITL build folder (bin/px4, etc/)")
+        raise ConfigError(f"{src} = {path!r}: no such folder; expected PX4's SITL build folder (bin/px4, etc/)")
     if not (p / "bin" / "px4").is_file() and (p / "build" / "px4_sitl_default" / "bin" / "px4").is_file():
         p = p / "build" / "px4_sitl_default"
     px4 = p / "bin" / "px4"
     if not px4.is_file():
-        raise ConfigError(f"{src} = {str(path)!r}: no bin/px4 in it; expected PX4's SITL build folder "
+        raise ConfigError(f"{src} = {path!r}: no bin/px4 in it; expected PX4's SITL build folder "
                           "(build/px4_sitl_default after make px4_sitl)")
     if not os.access(px4, os.X_OK):
-        raise ConfigError(f"{src} = {str(path)!r}: bin/px4 is not executable")
+        raise ConfigError(f"{src} = {path!r}: bin/px4 is not executable")
     if not (p / "etc" / "init.d-posix" / "rcS").is_file():
-        raise ConfigError(f"{src} = {str(path)!r}: no etc/init.d-posix/rcS in it; expected PX4's SITL build folder")
+        raise ConfigError(f"{src} = {path!r}: no etc/init.d-posix/rcS in it; expected PX4's SITL build folder")
     return p.resolve()
 
 

@@ -50,8 +50,9 @@ def find_ardurover(path: str | os.PathLike | None = None) -> Path:
     ConfigError
         Neither is set, or the file is missing or not executable (one line).
     """
-    p, src, path = firmware_location(path, ENV_VAR, f"ardurover: no binary given; pass --firmware PATH or set {ENV_VAR} "
-                               "to the path of ArduPilot's SITL binary (build/sitl/bin/ardurover after ./waf rover)")
+    p, src, path = firmware_location(
+        path, ENV_VAR, f"ardurover: no binary given; pass --firmware PATH or set {ENV_VAR} to the path of "
+                       "ArduPilot's SITL binary (build/sitl/bin/ardurover after ./waf rover)")
     if not p.is_file():
         raise ConfigError(f"{src} = {path!r}: no such file; expected the path of the ardurover SITL binary")
     if not os.access(p, os.X_OK):

@@ -56,8 +56,9 @@ def find_px4(path: str | os.PathLike | None = None) -> Path:
     ConfigError
         Neither is set, or the folder lacks ``bin/px4`` or ``etc/`` (one line).
     """
-    p, src, path = firmware_location(path, ENV_VAR, f"px4: no build given; pass --firmware DIR or set {ENV_VAR} to PX4's "
-                               "SITL build folder (build/px4_sitl_default after make px4_sitl: bin/px4 and etc/)")
+    p, src, path = firmware_location(
+        path, ENV_VAR, f"px4: no build given; pass --firmware DIR or set {ENV_VAR} to PX4's SITL build folder "
+                       "(build/px4_sitl_default after make px4_sitl: bin/px4 and etc/)")
     if not p.is_dir():
         raise ConfigError(f"{src} = {path!r}: no such folder; expected PX4's SITL build folder (bin/px4, etc/)")
     if not (p / "bin" / "px4").is_file() and (p / "build" / "px4_sitl_default" / "bin" / "px4").is_file():

@@ -1,7 +1,7 @@
 """Real-time factor of the full plant against the same MJCF without the hydrodynamics callback.
 
 Run: ``python bench/plant_speed.py [--seconds 60] [--integrator rk4|euler] [--components 10]
-[--callback both|python|compiled] [--clock wall|cpu]``
+[--callback both|python|compiled] [--clock wall|cpu] [--strips 20]``
 
 Full plant: coefficient model (signed), 10 wave components with encounter "follow", current
 with Gauss-Markov speed and direction, a rudder command changed every 10 steps (25 Hz
@@ -15,6 +15,10 @@ of ``--repeat`` interleaved runs.  The plant runs with each hydrodynamics callba
 part of the timed runs).  ``--clock cpu`` times with the process's CPU time instead of the
 wall clock: steadier on a machine shared with other work (time waiting for a core is not
 counted).
+
+Strip theory: the same plant with ``load = "strip"`` (odrc.strip_theory: ``--strips`` strips x
+``--components`` components at every evaluation, 4 per RK4 step), timed with each callback
+too; ``--strips 0`` leaves it out.
 """
 
 from __future__ import annotations
@@ -33,10 +37,13 @@ from odrc.plant import Plant, PlantConfig, WaveConfig, load_model
 from odrc.waves import discretise_spectrum, froude_krylov_gains
 
 
-def make_config(integrator: str, n_components: int) -> PlantConfig:
+def make_config(integrator: str, n_components: int, strips: int = 0) -> PlantConfig:
+    """The benchmark plant; ``strips`` > 0: load mode "strip" with that many strips."""
     comps = discretise_spectrum(None, 0.3, 2.0, n_components, seed=1, significant_height_m=2.0)
     gains = froude_krylov_gains(comps.omega, comps.amplitude_m, 5.0, 6.62)
-    wave = WaveConfig(comps.omega, gains, comps.phase_rad, direction_rad=math.radians(30), encounter="follow")
+    load = dict(load="strip", strips=strips) if strips > 0 else {}
+    wave = WaveConfig(comps.omega, gains, comps.phase_rad, direction_rad=math.radians(30), encounter="follow",
+                      amplitudes_m=comps.amplitude_m, **load)
     current = CurrentConfig(0.3, math.radians(90), speed_std_m_s=0.05, direction_std_rad=0.1, time_constant_s=60.0, seed=3)
     return PlantConfig(coefficient_model(reading="signed"), integrator=integrator, wave=wave, current=current)
 
@@ -98,6 +105,7 @@ def main() -> None:
                     help="hydrodynamics callback(s) to time")
     ap.add_argument("--clock", choices=("wall", "cpu"), default="wall",
                     help="wall clock, or the process's CPU time (steadier on a shared machine)")
+    ap.add_argument("--strips", type=int, default=20, help="strips of the strip-theory case (0: no such case)")
     a = ap.parse_args()
     clock = time.monotonic if a.clock == "wall" else time.process_time
     cfg = make_config(a.integrator, a.components)
@@ -118,6 +126,9 @@ def main() -> None:
         c = dataclasses.replace(cfg, callback=v)
         runs += [(f"{v:8s} full plant + measurement", run_plant, c),
                  (f"{v:8s} full plant, step only   ", run_plant_no_measure, c)]
+        if a.strips > 0:
+            cs = dataclasses.replace(make_config(a.integrator, a.components, a.strips), callback=v)
+            runs += [(f"{v:8s} strip theory ({a.strips} strips) + meas.", run_plant, cs)]
     best = {}
     for _ in range(max(1, a.repeat)):   # interleaved, so that a load change hits every variant
         for label, run, c in runs:
@@ -127,7 +138,7 @@ def main() -> None:
     for label, _, _ in runs:
         spr = best[label]
         ratio = "" if label == runs[0][0] else f"  ratio {spr_b / spr:.3f}"
-        print(f"{label:34s}: RTF {1.0 / spr:8.1f}  ({1e6 * spr * cfg.physics_dt_s:6.1f} us/step){ratio}")
+        print(f"{label:40s}: RTF {1.0 / spr:8.1f}  ({1e6 * spr * cfg.physics_dt_s:6.1f} us/step){ratio}")
 
 
 if __name__ == "__main__":

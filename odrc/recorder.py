@@ -29,10 +29,12 @@ from .metrics import METRIC_COLUMNS, tracking_metrics
 #: rate relative to the water; ``psi_i`` is the integral of psi_e over the run (the state
 #: x4 of (6) that index J uses, whatever a controller's own anti-windup integral did); ``rudder`` is the actual joint angle; ``current_u``,
 #: ``current_v`` the current's components along the body x (forward) and y (starboard) axes;
-#: ``current_n``, ``current_e`` the same current in the NED frame; ``z`` the depth (m, down).
+#: ``current_n``, ``current_e`` the same current in the NED frame; ``z`` the depth (m, down);
+#: ``w``, ``p``, ``q`` the heave speed relative to the water (m/s, down), roll and pitch rates
+#: (rad/s, FRD): with six degrees of freedom they carry the wave-induced heave, roll and pitch.
 LOG_COLUMNS: tuple[str, ...] = ("t", "x", "y", "z", "roll", "pitch", "psi", "psi_ref", "psi_e", "psi_i",
                                 "u", "v", "r", "rudder_cmd", "rudder", "wave_d", "current_u", "current_v",
-                                "current_n", "current_e")
+                                "current_n", "current_e", "w", "p", "q")
 
 STATUSES = ("completed", "interrupted", "diverged", "error")
 #: Rows parsed at a time when a log is read back (a few MB of text).
@@ -110,7 +112,7 @@ class RunRecorder:
         cn, ce = meas.current_n, meas.current_e
         row = [meas.t, meas.x, meas.y, meas.z, meas.roll, meas.pitch, psi, psi_ref, wrap_to_pi(psi_ref - psi),
                psi_i, meas.u, meas.v, meas.r, rudder_cmd, meas.rudder, meas.wave_d,
-               c * cn + s * ce, -s * cn + c * ce, cn, ce]
+               c * cn + s * ce, -s * cn + c * ce, cn, ce, meas.w, meas.p, meas.q]
         if len(self.columns) > len(LOG_COLUMNS):
             extra = extra or {}
             row.extend(float(extra.get(k, float("nan"))) for k in self.columns[len(LOG_COLUMNS):])

@@ -119,8 +119,9 @@ SCHEMA: dict[str, dict[str, tuple[_Check, Any]]] = {
         "gamma": (_num(1.0, 7.0), 3.3),
         "direction_deg": (_num(-360.0, 360.0), 0.0),
         "encounter": (_choice("none", "fixed", "follow"), "none"),
-        "load": (_choice("elevation", "froude-krylov"), "elevation"),
+        "load": (_choice("elevation", "froude-krylov", "strip"), "elevation"),
         "load_depth_m": (_num(0.0, 200.0), 5.0),
+        "strips": (_int(1, 1000), 20),
     },
     "initial": {
         "sway_m_s": (_num(-5.0, 5.0), 0.0),

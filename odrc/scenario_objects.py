@@ -7,11 +7,11 @@ functions; everything downstream (CLI, plant, controllers) receives built object
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import waves
+from . import waves, wave_kinematics
 from .design import OdrcDesign, design_odrc, observer_poles
 from .model import HULL_MASS_KG, RHO_SEAWATER_KG_M3, SwayYawModel, coefficient_model, printed_model
 from .scenario import Scenario
@@ -37,6 +37,11 @@ class Sea:
     amplitude_scale : amplitude a of the unit oscillators, w(0) = a [cos eps_i, -omega_i sin eps_i]
         (the scenario's ``initial.wave_state_scale``): the plant's sea is d = a sum gain_i cos theta_i,
         so the design's H stays as given while the sea itself is scaled
+    amplitudes : (N,) elevation amplitudes of the components (m), from the spectrum; empty for a
+        sea given by its gains alone (the paper's)
+    load : the plant's load mode, "disturbance" (d from the gains) or "strip" (strip theory
+        from the amplitudes; the gains are then the design's nominal model of the load)
+    strips : strips of the strip-theory load
     """
 
     omega: np.ndarray
@@ -46,6 +51,9 @@ class Sea:
     direction_rad: float
     encounter: str
     amplitude_scale: float = 1.0
+    amplitudes: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    load: str = "disturbance"
+    strips: int = 20
 
     @property
     def n(self) -> int:
@@ -81,6 +89,7 @@ def build_sea(sc: Scenario, seed: int | None = None) -> Sea:
         w["seed"] = seed
     scale = sc.sections["initial"]["wave_state_scale"]
     speed = sc.sections["model"]["speed_m_s"]
+    water_depth = sc.sections["plant"]["seabed_depth_m"]
     direction = math.radians(w["direction_deg"])
     empty = np.zeros(0)
     if w["spectrum"] == "none" or (w["significant_height_m"] == 0.0 and w["gains"] is None):
@@ -102,23 +111,29 @@ def build_sea(sc: Scenario, seed: int | None = None) -> Sea:
     if w["encounter"] == "none":
         design_freq = omega
     else:
+        # finite depth: the wave numbers of the seabed depth the plant uses
         beta = direction - nominal_heading_rad(sc)
-        design_freq = np.abs(waves.encounter_frequency(omega, speed, beta))
+        k = wave_kinematics.wave_number(omega, water_depth)
+        design_freq = np.abs(wave_kinematics.encounter_frequency(omega, k, speed, beta))
     if w["gains"] is not None:
         gains = np.asarray(w["gains"], float)
-    elif w["load"] == "froude-krylov":
-        # The beam component of the load at the nominal heading; with encounter "follow" the
-        # frequencies track the heading but this factor stays at its nominal value.
+    elif w["load"] in ("froude-krylov", "strip"):
+        # The beam component of the load at the nominal heading and load_depth_m, in water of
+        # the seabed's depth.  "froude-krylov": the plant's d; "strip": the design's nominal
+        # model of the load, while the plant computes it by strip theory at the live pose.
         gains = waves.froude_krylov_gains(omega, amplitude, w["load_depth_m"], HULL_MASS_KG / RHO_SEAWATER_KG_M3,
-                                          encounter_angle_rad=direction - nominal_heading_rad(sc))
+                                          encounter_angle_rad=direction - nominal_heading_rad(sc),
+                                          water_depth_m=water_depth)
     else:
         gains = amplitude
     # Components in the spectrum's far tail carry nothing and make the exosystem unobservable.
     keep = gains > MIN_RELATIVE_GAIN * np.max(np.abs(gains)) if gains.size else gains.astype(bool)
     if w["gains"] is not None:
         keep[:] = True
+    amplitudes = np.zeros(0) if w["gains"] is not None else np.asarray(amplitude, float)[keep]
     return Sea(omega[keep], design_freq[keep], gains[keep], np.asarray(phases, float)[keep], direction,
-               w["encounter"], scale)
+               w["encounter"], scale, amplitudes, "strip" if w["load"] == "strip" else "disturbance",
+               w["strips"])
 
 
 def build_design(sc: Scenario, model: SwayYawModel | None = None, sea: Sea | None = None) -> OdrcDesign:
@@ -157,8 +172,9 @@ def build_plant_config(sc: Scenario, seed: int | None = None, sea: Sea | None = 
                             time_constant_s=c["variation_time_constant_s"],
                             seed=c["seed"] if seeds["current"] is None else seeds["current"])
     wave = WaveConfig(frequencies_rad_s=tuple(sea.omega), gains=tuple(sea.amplitude_scale * sea.gains),
-                      phases_rad=tuple(sea.phases),
-                      direction_rad=sea.direction_rad, encounter=sea.encounter)
+                      phases_rad=tuple(sea.phases), direction_rad=sea.direction_rad, encounter=sea.encounter,
+                      amplitudes_m=tuple(sea.amplitude_scale * sea.amplitudes), load=sea.load,
+                      strips=sea.strips)
     return PlantConfig(model=build_model(sc), physics_dt_s=p["physics_dt_s"], integrator=p["integrator"],
                        wave=wave, current=current, rudder_limit_rad=math.radians(r["limit_deg"]),
                        rudder_rate_rad_s=math.radians(r["rate_deg_s"]), seabed_depth_m=p["seabed_depth_m"],

@@ -25,6 +25,7 @@ import numpy as np
 
 from .errors import ConfigError, check_range
 from .model import GRAVITY_M_S2
+from .wave_kinematics import depth_factors, wave_number
 
 #: Phillips constant of the Pierson-Moskowitz spectrum, A_pm = 8.1e-3 g^2 (eq. (10)).
 PM_ALPHA = 8.1e-3
@@ -210,17 +211,25 @@ def exosystem_state(t: np.ndarray | float, frequencies_rad_s: np.ndarray,
 def froude_krylov_gains(omega: np.ndarray, amplitude_m: np.ndarray, depth_m: float,
                         displaced_volume_m3: float, rho_kg_m3: float = 1025.0,
                         added_mass_coefficient: float = 1.0, g: float = GRAVITY_M_S2,
-                        encounter_angle_rad: float = math.pi / 2) -> np.ndarray:
-    """Sway force per wave component (N) on a small submerged body, deep-water Morison inertia term.
+                        encounter_angle_rad: float = math.pi / 2,
+                        water_depth_m: float | None = None) -> np.ndarray:
+    """Sway force per wave component (N) on a small submerged body: the Morison inertia term.
 
-    F_i = rho V (1 + C_a) omega_i^2 T_i exp(-k_i z) |sin beta|, k_i = omega_i^2 / g: the
-    athwartships component of the horizontal orbital acceleration at the body's depth ``z``
-    times its displaced plus added mass.  beta is the encounter angle (0 following, pi/2
-    beam, pi head seas), so head and following seas push the hull sideways only little.
-    This gives the coefficient model's d (a force, as in eq. (3)) a physical scale; the
-    paper's printed model uses its own gains instead.
+    F_i = rho V (1 + C_a) omega_i^2 T_i F_h(k_i, z) |sin beta|: the athwartships component of
+    the horizontal orbital acceleration at the body's depth ``z`` = ``depth_m`` times its
+    displaced plus added mass (G.I. Taylor 1928).  In water of depth h = ``water_depth_m``,
+    k_i solves omega_i^2 = g k tanh(k h) and F_h = cosh(k (h - z)) / sinh(k h)
+    (:func:`odrc.wave_kinematics.depth_factors`); ``water_depth_m = None`` is deep water,
+    k_i = omega_i^2 / g and F_h = exp(-k_i z), the limit of the former for k h -> inf.  beta
+    is the encounter angle (0 following, pi/2 beam, pi head seas), so head and following
+    seas push the hull sideways only little.  This gives the coefficient model's d (a force,
+    as in eq. (3)) a physical scale; the paper's printed model uses its own gains instead.
     """
     omega = np.asarray(omega, dtype=float)
-    k = omega**2 / g
+    if water_depth_m is None:
+        k = omega**2 / g
+        factor = np.exp(-k * depth_m)
+    else:
+        factor, _ = depth_factors(wave_number(omega, water_depth_m, g), depth_m, water_depth_m)
     return rho_kg_m3 * displaced_volume_m3 * (1.0 + added_mass_coefficient) * omega**2 \
-        * np.asarray(amplitude_m, dtype=float) * np.exp(-k * depth_m) * abs(math.sin(encounter_angle_rad))
+        * np.asarray(amplitude_m, dtype=float) * factor * abs(math.sin(encounter_angle_rad))

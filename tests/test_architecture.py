@@ -43,7 +43,8 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 PACKAGES = ("odrc", "hil")
 
 MATHEMATICS = ("odrc.model", "odrc.waves", "odrc.current", "odrc.design", "odrc.approx", "odrc.optimal",
-               "odrc.compensation", "odrc.wave_kinematics")
+               "odrc.compensation", "odrc.wave_kinematics", "odrc.hull_geometry", "odrc.strip_theory",
+               "odrc.six_dof")
 PURE = MATHEMATICS + ("odrc.controllers",)
 FORBIDDEN_EXTERNAL = ("mujoco", "pymavlink")
 FORBIDDEN_INTERNAL = ("odrc.plant", "hil")

@@ -184,11 +184,14 @@ def test_rudder_coupling_into_the_hull_is_negligible():
 
 
 def test_wave_state_matches_exosystem_and_encounter():
-    from odrc.waves import encounter_frequency, exosystem
+    from odrc.wave_kinematics import encounter_frequency, wave_number
+    from odrc.waves import exosystem
 
     wave = WaveConfig((0.6, 1.0), (1.0, 2.0), (0.3, -0.4), direction_rad=math.pi, encounter="fixed")
     cfg = PlantConfig(printed_model(), wave=wave)
-    we = encounter_frequency(np.array([0.6, 1.0]), 2.0, math.pi)
+    w = np.array([0.6, 1.0])      # finite depth: k of the seabed depth, 20 m (k h = 0.86, 2.06)
+    we = encounter_frequency(w, wave_number(w, cfg.seabed_depth_m), 2.0, math.pi)
+    assert np.all(we > w + w**2 * 2.0 / 9.81)   # head sea: a larger Doppler shift than deep water
     with Plant(cfg) as plant:
         assert np.allclose(plant.encounter_frequencies(), we)
         w0 = plant.wave_state()

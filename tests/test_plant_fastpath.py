@@ -58,6 +58,11 @@ def scenario(name, kind, integrator="rk4"):
         cur = CurrentConfig(0.4, 1.0, speed_std_m_s=0.1, direction_std_rad=0.3, time_constant_s=20.0, seed=7)
         return PlantConfig(mdl, wave=wave, current=cur, **base), \
             (lambda m: -2 * DEG) if squares else zigzag(big, sign)
+    if kind == "waves_strip":
+        wave = WaveConfig(FREQS, (0.0, 0.0), (0.3, 1.2), direction_rad=math.radians(40), encounter="follow",
+                          amplitudes_m=(1.0, 0.6), load="strip")
+        cur = CurrentConfig(0.4, 1.0, speed_std_m_s=0.1, direction_std_rad=0.3, time_constant_s=20.0, seed=7)
+        return PlantConfig(mdl, wave=wave, current=cur, **base), zigzag(big, sign)
     if kind == "waves_fixed":
         wave = WaveConfig(FREQS, gains(name), (0.3, 1.2), direction_rad=math.pi, encounter="fixed")
         return PlantConfig(mdl, wave=wave, **base), lambda m: 0.0
@@ -146,7 +151,8 @@ def test_auto_falls_back_to_python_with_one_warning_line(monkeypatch, tmp_path):
 
 
 CASES = [(name, kind) for name in MODELS for kind in ("rudder_step", "zigzag", "waves_follow_current")
-         if not (kind == "zigzag" and name.endswith("squares"))] + [("coef-signed", "waves_fixed")]
+         if not (kind == "zigzag" and name.endswith("squares"))] + [("coef-signed", "waves_fixed"),
+                                                                    ("coef-signed", "waves_strip")]
 
 
 @pytest.mark.parametrize("name, kind", CASES, ids=[f"{n}-{k}" for n, k in CASES])

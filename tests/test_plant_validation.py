@@ -112,6 +112,24 @@ def test_follow_encounter_and_varying_current():
     assert np.max(np.abs(phases - ref.theta[:, -1])) < 1e-6
 
 
+def test_strip_load_follow_encounter_and_varying_current():
+    """Load mode "strip" (odrc.strip_theory at the live heading, finite depth 20 m), encounter
+    following the hull, Gauss-Markov current, zigzag: the MuJoCo coupling against the reference
+    that calls the same load function, to 1e-6 (measured ~2e-7 in psi, r, v)."""
+    cfg = PlantConfig(MODELS["coefficients"],
+                      wave=WaveConfig(PAPER_FREQS, (0.0, 0.0), (0.3, 1.2), direction_rad=math.radians(40),
+                                      encounter="follow", amplitudes_m=(1.0, 0.6), load="strip"),
+                      current=CurrentConfig(0.4, 1.0, speed_std_m_s=0.1, direction_std_rad=0.3,
+                                            time_constant_s=20.0, seed=7))
+    log, ref, phases = run_and_reference(cfg, zigzag(DEG10, TURN["coefficients"]), t_end=60.0)
+    for k in ("psi", "r", "v"):
+        assert np.max(np.abs(log[k] - getattr(ref, k))) < 1e-6, k
+    for k in ("x", "y"):
+        assert np.max(np.abs(log[k] - getattr(ref, k))) < 1e-5, k
+    assert np.max(np.abs(phases - ref.theta[:, -1])) < 1e-6
+    assert np.max(np.abs(ref.d)) > 1e3      # the strip load acted (N)
+
+
 def test_printed_squares_small_step():
     """The printed reading (squares) with a -5 deg step, which stays bounded (+0.5 deg escapes)."""
     cfg = PlantConfig(printed_model("squares"))

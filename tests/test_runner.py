@@ -259,7 +259,8 @@ def test_metrics_read_back_from_the_log_are_those_of_the_values_logged(tmp_path)
     n = 3001
     t = np.arange(n) * 0.04
     cols = {k: rng.standard_normal(n) * 10.0 ** rng.integers(-12, 3, n) for k in
-            ("x", "y", "z", "roll", "pitch", "psi", "u", "v", "r", "rudder", "wave_d", "current_n", "current_e")}
+            ("x", "y", "z", "roll", "pitch", "psi", "u", "v", "r", "rudder", "wave_d", "current_n", "current_e",
+             "w", "p", "q")}
     psi_ref = np.where(t > 50, 0.5, 0.0)
     psi_i = np.cumsum(rng.standard_normal(n)) * 1e-3
     rudder_cmd = np.clip(rng.standard_normal(n), -0.6, 0.6)

@@ -23,6 +23,8 @@ Integrator = Literal["rk4", "euler"]
 INTEGRATORS: tuple[str, ...] = ("rk4", "euler")
 Callback = Literal["auto", "python", "compiled"]
 CALLBACKS: tuple[str, ...] = ("auto", "python", "compiled")
+Load = Literal["disturbance", "strip"]
+LOADS: tuple[str, ...] = ("disturbance", "strip")
 
 
 def _float_tuple(name: str, values, low=None, high=None, low_open=False) -> tuple[float, ...]:
@@ -39,7 +41,11 @@ def _float_tuple(name: str, values, low=None, high=None, low_open=False) -> tupl
 
 @dataclass(frozen=True)
 class WaveConfig:
-    """Wave disturbance d(t) = sum_i gain_i cos(theta_i), theta_i' = omega_e,i (eq. (11)).
+    """The sea: wave disturbance d(t) = sum_i gain_i cos(theta_i), theta_i' = omega_e,i (eq. (11)),
+    or strip-theory wave loads (``load = "strip"``) from the elevation amplitudes.
+
+    Wave numbers are those of finite depth, omega^2 = g k tanh(k h) with h =
+    ``PlantConfig.seabed_depth_m`` (:func:`odrc.wave_kinematics.wave_number`).
 
     Attributes
     ----------
@@ -55,14 +61,25 @@ class WaveConfig:
         Direction the waves propagate to (rad, NED).
     encounter : {"none", "fixed", "follow"}
         "none": omega_e,i = omega_i (the printed paper model gives frequencies that are
-        already encounter frequencies).  "fixed": omega_e,i = omega_i - omega_i^2 U / g cos(beta)
+        already encounter frequencies).  "fixed": omega_e,i = omega_i - k_i U cos(beta)
         with U = PlantConfig speed and beta = ``fixed_encounter_angle_rad``
-        (:func:`odrc.waves.encounter_frequency`).  "follow": omega_e,i = omega_i - k_i (V . e),
-        k_i = omega_i^2 / g, V the hull's horizontal velocity relative to the water (waves ride
-        on a uniform current) and e the propagation direction: U cos(beta) with the actual
-        heading and speed, integrated with the hull state.
+        (:func:`odrc.wave_kinematics.encounter_frequency`).  "follow": omega_e,i = omega_i -
+        k_i (V . e), V the hull's horizontal velocity relative to the water (waves ride on a
+        uniform current) and e the propagation direction: U cos(beta) with the actual
+        heading and speed, integrated with the hull state.  k_i: finite depth (above).
     fixed_encounter_angle_rad : float or None
         beta = wave direction - heading for "fixed"; None = ``direction_rad - psi0_rad``.
+    amplitudes_m : sequence of float
+        Elevation amplitude a_i of each component (m, >= 0): eta = sum a_i cos(theta_i) at the
+        hull's centre.  Empty allowed (a gain-only sea such as the paper's); needed by
+        ``load = "strip"``.
+    load : {"disturbance", "strip"}
+        "disturbance": d(t) above enters sway and yaw through D (eq. (7)).  "strip": the
+        strip-theory load of :mod:`odrc.strip_theory` on the hull at its live pose and
+        heading, [v', r'] += T^-1 [Y, N]; needs encounter "follow", ``amplitudes_m`` and a
+        model with T (the coefficient model).  The gains are then unused by the plant.
+    strips : int
+        Number of strips of load "strip", [1, 1000].
     """
 
     frequencies_rad_s: tuple[float, ...] = ()
@@ -71,6 +88,9 @@ class WaveConfig:
     direction_rad: float = 0.0
     encounter: Encounter = "none"
     fixed_encounter_angle_rad: float | None = None
+    amplitudes_m: tuple[float, ...] = ()
+    load: Load = "disturbance"
+    strips: int = 20
 
     def __post_init__(self) -> None:
         w = _float_tuple("wave.frequencies_rad_s", self.frequencies_rad_s, 0.0, 100.0, low_open=True)
@@ -88,6 +108,23 @@ class WaveConfig:
         object.__setattr__(self, "direction_rad", check_range("wave.direction_rad", self.direction_rad, -100.0, 100.0))
         if self.encounter not in ENCOUNTERS:
             raise ConfigError(f"wave.encounter = {self.encounter!r}: expected one of {', '.join(ENCOUNTERS)}")
+        amp = _float_tuple("wave.amplitudes_m", self.amplitudes_m, 0.0, 1e3)
+        if amp and len(amp) != len(w):
+            raise ConfigError(f"wave.amplitudes_m: expected {len(w)} values like wave.frequencies_rad_s (or none), "
+                              f"got {len(amp)}")
+        object.__setattr__(self, "amplitudes_m", amp)
+        if self.load not in LOADS:
+            raise ConfigError(f"wave.load = {self.load!r}: expected one of {', '.join(LOADS)}")
+        if isinstance(self.strips, bool) or not isinstance(self.strips, (int, np.integer)) \
+                or not 1 <= self.strips <= 1000:
+            raise ConfigError(f"wave.strips = {self.strips!r}: expected an integer in [1, 1000]")
+        object.__setattr__(self, "strips", int(self.strips))
+        if self.load == "strip":
+            if self.encounter != "follow":
+                raise ConfigError(f"wave.encounter = {self.encounter!r}: load \"strip\" needs \"follow\" "
+                                  "(the loads are those of the live heading and speed)")
+            if len(amp) != len(w):
+                raise ConfigError(f"wave.amplitudes_m: load \"strip\" needs {len(w)} amplitudes, got {len(amp)}")
         if self.fixed_encounter_angle_rad is not None:
             object.__setattr__(self, "fixed_encounter_angle_rad",
                                check_range("wave.fixed_encounter_angle_rad", self.fixed_encounter_angle_rad, -100.0, 100.0))
@@ -197,6 +234,9 @@ class PlantConfig:
         set_("roll_pitch_damping_ratio", check_range("roll_pitch_damping_ratio", self.roll_pitch_damping_ratio,
                                                      0.0, 2.0, low_open=True))
         set_("net_buoyancy_n", check_range("net_buoyancy_n", self.net_buoyancy_n, -1e6, 1e6))
+        if self.wave.load == "strip" and self.model.T is None:
+            raise ConfigError(f"wave.load = 'strip': needs a model with its mass matrix T (the coefficient "
+                              f"model), not {self.model.name!r}")
         if self.callback not in CALLBACKS:
             raise ConfigError(f"callback = {self.callback!r}: expected one of {', '.join(CALLBACKS)}")
 
@@ -207,10 +247,12 @@ class PlantConfig:
         return self.wave.direction_rad - self.psi0_rad if a is None else a
 
     def encounter_frequencies(self) -> np.ndarray:
-        """omega_e,i (rad/s) for "none" and "fixed"; for "follow", the values at u0 and psi0."""
-        from ..waves import encounter_frequency
+        """omega_e,i = omega_i - k_i U cos(beta) (rad/s) for "none" (omega_i) and "fixed"; for
+        "follow", the values at u0 and psi0.  k_i: finite depth, h = ``seabed_depth_m``."""
+        from ..wave_kinematics import encounter_frequency, wave_number
 
         w = np.array(self.wave.frequencies_rad_s, dtype=float)
         if self.wave.encounter == "none":
             return w
-        return encounter_frequency(w, self.speed_m_s, self.fixed_encounter_angle_rad)
+        return encounter_frequency(w, wave_number(w, self.seabed_depth_m), self.speed_m_s,
+                                   self.fixed_encounter_angle_rad)

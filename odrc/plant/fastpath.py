@@ -35,6 +35,7 @@ from typing import Callable
 import mujoco
 import numpy as np
 
+from .. import strip_theory
 from ..errors import OdrcError
 from . import kernel
 from .hydro import Hydrodynamics
@@ -90,22 +91,40 @@ def _libmujoco() -> ctypes.CDLL:
     return ctypes.CDLL(os.path.join(folder, names[0]))
 
 
-def jit_kernel() -> dict:
-    """The kernel's namespace with every function of :mod:`odrc.plant.kernel` ``numba.njit``-ed.
+#: modules whose scalar functions the kernel calls: compiled with it (:func:`jit_kernel`)
+KERNEL_MODULES = (kernel, strip_theory)
 
-    Each function is rebuilt from its own code over one copy of the module's globals, in
-    which the names of the other kernel functions are their compiled versions: numba
-    resolves globals when it compiles, so the kernel's calls to itself stay compiled while
-    the module itself stays plain Python.
+
+def _jit_module(module, ns: dict, njit) -> None:
+    """Compile (lazily) every function defined in ``module`` into the namespace ``ns``."""
+    for name, fn in vars(module).items():
+        if inspect.isfunction(fn) and fn.__module__ == module.__name__:
+            ns[name] = njit(types.FunctionType(fn.__code__, ns, name, fn.__defaults__, fn.__closure__),
+                            inline="always", error_model="numpy")
+
+
+def jit_kernel() -> dict:
+    """The kernel's namespace with every function of :mod:`odrc.plant.kernel` ``numba.njit``-ed,
+    and the functions it calls from :mod:`odrc.strip_theory` (:data:`KERNEL_MODULES`).
+
+    Each function is rebuilt from its own code over one copy of its module's globals, in
+    which the names of the other functions of the kernel's modules are their compiled
+    versions: numba resolves globals when it compiles, so the kernel's calls to itself (and
+    to ``strip_theory.wave_loads``) stay compiled while the modules themselves stay plain
+    Python.  njit compiles at the first call, so the non-scalar builders (``parameters``,
+    ``strip_parameters``) are wrapped but never compiled.
     """
     from numba import njit
 
-    ns = dict(vars(kernel))
-    for name, fn in vars(kernel).items():
-        if inspect.isfunction(fn) and fn.__module__ == kernel.__name__:
-            ns[name] = njit(types.FunctionType(fn.__code__, ns, name, fn.__defaults__, fn.__closure__),
-                            inline="always", error_model="numpy")
-    return ns
+    spaces = [dict(vars(m)) for m in KERNEL_MODULES]
+    for m, ns in zip(KERNEL_MODULES, spaces):
+        _jit_module(m, ns, njit)
+    for ns in spaces:       # every module's globals see every module's compiled functions
+        for m, other in zip(KERNEL_MODULES, spaces):
+            for name, fn in vars(m).items():
+                if inspect.isfunction(fn) and fn.__module__ == m.__name__ and ns.get(name) is fn:
+                    ns[name] = other[name]
+    return spaces[0]
 
 
 def _build(slot_addr: int):

@@ -13,6 +13,12 @@ compiles them with ``numba.njit`` (no fastmath: same operations, same order, sam
 they keep to what both run identically: float and int scalars, indexing, slicing,
 unpacking, loops, ``math`` functions, tuples.
 
+Wave loads: mode "disturbance" (``pa[LOAD] = 0``) is d(t) of eq. (11) entering through D;
+mode "strip" (``pa[LOAD] = 1``) is the strip-theory load of :mod:`odrc.strip_theory` on the
+hull at its live pose (the strip block sits at ``pa[STRIP_AT]``), whose sway force Y and yaw
+moment N enter as T^-1 [Y, N] and whose six components are kept in the state slots
+``LOAD_X .. LOAD_N`` at every evaluation (for the 6-DOF plant); ``st[D]`` then holds Y.
+
 A new force term is a change here only: name its constants in the parameter layout (the
 count in ``range`` checks itself at import), derive them in :func:`parameters` and add the
 term to :func:`sway_yaw_acceleration` or :func:`hull_accelerations`.
@@ -59,7 +65,10 @@ from typing import Sequence
 import mujoco
 import numpy as np
 
-from ..model import GRAVITY_M_S2, coefficient_matrices
+from ..hull_geometry import neutral_spheroid
+from ..model import coefficient_matrices
+from ..strip_theory import strip_parameters, wave_loads
+from ..wave_kinematics import wave_number
 from .config import PlantConfig
 
 # -- parameter layout, declared once: name = offset in pa ---------------------------------------
@@ -73,11 +82,13 @@ from .config import PlantConfig
  KR, CR, KP, CP,                # roll and pitch restoring omega_n^2 and damping 2 zeta omega_n
  COS_CHI, SIN_CHI, FOLLOW,      # wave propagation direction; 1.0 for encounter "follow"
  H, NSTAGES, NWAVES,            # timestep (s), stages per step, N
- IQ, IA, RATE) = range(34)      # rudder qpos index, servo actuator index, its rate limit (rad/s)
-STAGE_A = RATE + 1              # 4 x 4, row i = the tableau weights a_i,j of stage i
+ IQ, IA, RATE,                  # rudder qpos index, servo actuator index, its rate limit (rad/s)
+ LOAD, STRIP_AT,                # 1.0: load mode "strip"; offset of the strip block in pa
+ TI11, TI12, TI21, TI22) = range(40)   # T^-1 of (6), row-major, for the strip load [Y, N]
+STAGE_A = TI22 + 1             # 4 x 4, row i = the tableau weights a_i,j of stage i
 STAGE_B = STAGE_A + 16          # 4, the weights b_j of the step
 STAGE_C = STAGE_B + 4           # 4, stage i is evaluated at t_k + c_i h
-WAVES = STAGE_C + 4             # N rows of 4: gain, eps, omega, kappa
+WAVES = STAGE_C + 4             # N rows of 4: gain, eps, omega, kappa; then the strip block
 
 # -- state layout -------------------------------------------------------------------------------
 (T_K, S, STAGE,                 # step start time (s), integral S of P (m), stage (-1 = no step)
@@ -87,7 +98,9 @@ WAVES = STAGE_C + 4             # N rows of 4: gain, eps, omega, kappa
  PSI_LAST, PSI_U, PENDING,      # heading after the last step (rad), unwrapped; 1.0: not yet read
  K, NCUR) = range(14)           # steps done in the run, steps of it with a current table
 PROJ = NCUR + 1                 # 4, P = V_rel . e_wave at each stage of the step (m/s)
-NSTATE = PROJ + 4
+LOAD_X = PROJ + 4               # 6, the strip load (X, Y, Z, K, M, N) at the last evaluation,
+LOAD_Y, LOAD_Z, LOAD_K, LOAD_M, LOAD_N = range(LOAD_X + 1, LOAD_X + 6)  # N, N m, body FRD, about the CG
+NSTATE = LOAD_X + 6
 TWO_PI = 2.0 * math.pi
 
 #: Butcher tableaux (c, a, b) of MuJoCo's integrators (RK4_A, RK4_B of engine_forward.c)
@@ -102,8 +115,12 @@ TABLEAU = {
 def parameters(config: PlantConfig, model: mujoco.MjModel) -> np.ndarray:
     """The parameter vector of ``config`` on ``model`` (the layout above; the one derivation).
 
-    Wave phases: theta_i = eps_i + omega_i t - kappa_i S with kappa_i = omega_i^2 / g and
-    omega_i the wave frequency for "follow"; kappa_i = 0 and omega_i = omega_e,i otherwise.
+    Wave phases: theta_i = eps_i + omega_i t - kappa_i S with kappa_i = k_i, the finite-depth
+    wave number of omega_i in water of depth ``seabed_depth_m``
+    (:func:`odrc.wave_kinematics.wave_number`), and omega_i the wave frequency for "follow";
+    kappa_i = 0 and omega_i = omega_e,i otherwise.  Load mode "strip": the strip block of
+    :func:`odrc.strip_theory.strip_parameters` for the hull's spheroid
+    (:func:`odrc.hull_geometry.neutral_spheroid`), the CG on its axis (z_axis = 0).
     """
     if (model.nv, model.nq, model.nu, model.na) != (7, 8, 1, 1):
         raise ValueError(f"model: expected nv, nq, nu, na = 7, 8, 1, 1 (free hull, rudder hinge and servo), "
@@ -138,9 +155,15 @@ def parameters(config: PlantConfig, model: mujoco.MjModel) -> np.ndarray:
     pa[STAGE_C:STAGE_C + len(c)] = c
     w = np.array(wv.frequencies_rad_s, dtype=float)
     omega = w if follow else config.encounter_frequencies()
-    kappa = w * w / GRAVITY_M_S2 if follow else np.zeros(n)
+    kappa = wave_number(w, config.seabed_depth_m) if follow else np.zeros(n)
     pa[WAVES:] = np.column_stack([wv.gains, wv.phases_rad, omega, kappa]).ravel()
-    return pa
+    if wv.load != "strip":
+        return pa
+    pa[LOAD], pa[STRIP_AT] = 1.0, pa.size
+    pa[TI11:TI22 + 1] = np.linalg.inv(sm.T).ravel()
+    block = strip_parameters(neutral_spheroid(), wv.amplitudes_m, w, wv.phases_rad, wv.direction_rad,
+                             config.seabed_depth_m, n_strips=wv.strips)
+    return np.concatenate([pa, block])
 
 
 def wrap_angle(a: float) -> float:
@@ -186,14 +209,10 @@ def encounter_projection(pa, wx: float, wy: float) -> float:
     return wx * pa[COS_CHI] - wy * pa[SIN_CHI]
 
 
-def wave_disturbance(pa, st, stage: int, t: float, proj: float, waves) -> float:
-    """d = sum gain_i cos(eps_i + omega_i t - kappa_i S) (eq. (11)) at this evaluation.
-
-    For encounter "follow", S at stage i is S(t_k) + h sum_j a_i,j P_j (the integrator's own
-    tableau, as MuJoCo integrates the hull), and ``proj`` = P is recorded as P_i.
-    """
-    if len(waves) == 0:
-        return 0.0
+def stage_integral(pa, st, stage: int, proj: float) -> float:
+    """S at this evaluation: for encounter "follow", S at stage i is S(t_k) + h sum_j a_i,j P_j
+    (the integrator's own tableau, as MuJoCo integrates the hull), and ``proj`` = P is
+    recorded as P_i; S(t_k) otherwise."""
     s = st[S]
     if pa[FOLLOW] != 0.0 and stage >= 0:
         if stage > 0:
@@ -202,6 +221,15 @@ def wave_disturbance(pa, st, stage: int, t: float, proj: float, waves) -> float:
                 acc += pa[STAGE_A + 4 * stage + j] * st[PROJ + j]
             s += pa[H] * acc
         st[PROJ + stage] = proj
+    return s
+
+
+def wave_disturbance(pa, st, stage: int, t: float, proj: float, waves) -> float:
+    """d = sum gain_i cos(eps_i + omega_i t - kappa_i S) (eq. (11)) at this evaluation, S from
+    :func:`stage_integral`."""
+    if len(waves) == 0:
+        return 0.0
+    s = stage_integral(pa, st, stage, proj)
     dd = 0.0
     for g, e, w, k in waves:
         dd += g * cos(e + w * t - k * s)
@@ -283,6 +311,23 @@ def sway_yaw_acceleration(pa, v: float, r: float, delta: float, d: float) -> tup
     return vdot, rdot
 
 
+def strip_load(pa, st, stage: int, t: float, proj: float, R: Sequence[float], vel, qpos):
+    """Load mode "strip": :func:`odrc.strip_theory.wave_loads` at the live pose, stored in
+    ``st[LOAD_X:LOAD_N + 1]``; returns (wave_d, Y, N) with wave_d = Y, the sway force (N).
+
+    MuJoCo's hull pose is converted to the strip theory's frames: rotation FRD -> NED =
+    diag(1, -1, -1) R diag(1, -1, -1) from R (FLU -> NWU), depth = -z of the origin (the CG),
+    rates (p, -q, -r); S at the stage from :func:`stage_integral`.
+    """
+    s = stage_integral(pa, st, stage, proj)
+    rn = (R[0], -R[1], -R[2], -R[3], R[4], R[5], -R[6], R[7], R[8])
+    fx, fy, fz, mk, mm, mn = wave_loads(pa, int(pa[STRIP_AT]), t, s, rn, -qpos[2], proj,
+                                        vel[3], -vel[4], -vel[5])
+    st[LOAD_X], st[LOAD_Y], st[LOAD_Z] = fx, fy, fz
+    st[LOAD_K], st[LOAD_M], st[LOAD_N] = mk, mm, mn
+    return fy, fy, mn
+
+
 def hull_accelerations(pa, R: Sequence[float], ur: float, vr: float, wr: float, p: float, q: float,
                        rr: float, vdot: float, rdot: float, sn: float, se: float):
     """qacc_des (7 values, MuJoCo coordinates; steps 2-3 of the module's description) from the
@@ -321,8 +366,17 @@ def evaluate(pa, st, waves, R: Sequence[float], vel: Sequence[float], qpos, act,
     ur = R[0] * wx + R[3] * wy + R[6] * vz
     vr = R[1] * wx + R[4] * wy + R[7] * vz
     wr = R[2] * wx + R[5] * wy + R[8] * vz
-    dd = wave_disturbance(pa, st, stage, t, encounter_projection(pa, wx, wy), waves)
-    end_evaluation(pa, st, stage, currents)
-    st[D] = dd
-    vdot, rdot = sway_yaw_acceleration(pa, -vr, -vel[5], qpos[int(pa[IQ])], dd)
+    proj = encounter_projection(pa, wx, wy)
+    if pa[LOAD] != 0.0:
+        dd, fy, fn = strip_load(pa, st, stage, t, proj, R, vel, qpos)
+        vdot, rdot = sway_yaw_acceleration(pa, -vr, -vel[5], qpos[int(pa[IQ])], 0.0)
+        vdot += pa[TI11] * fy + pa[TI12] * fn
+        rdot += pa[TI21] * fy + pa[TI22] * fn
+        end_evaluation(pa, st, stage, currents)
+        st[D] = dd
+    else:
+        dd = wave_disturbance(pa, st, stage, t, proj, waves)
+        end_evaluation(pa, st, stage, currents)
+        st[D] = dd
+        vdot, rdot = sway_yaw_acceleration(pa, -vr, -vel[5], qpos[int(pa[IQ])], dd)
     return hull_accelerations(pa, R, ur, vr, wr, vel[3], vel[4], vel[5], vdot, rdot, sn, se)

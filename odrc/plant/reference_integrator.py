@@ -10,8 +10,13 @@ plant's own variables (NED / FRD):
     y' = u sin psi + v cos psi + c_e(t)               east (m)
     theta_i' = omega_e,i                              wave phases, d = sum gain_i cos theta_i
 
-with omega_e,i constant ("none", "fixed") or omega_i - omega_i^2 / g (V_rel . e_wave)
-("follow").  Roll, pitch and heave stay at trim and are not integrated.  u, v are relative to
+with omega_e,i constant ("none", "fixed") or omega_i - k_i (V_rel . e_wave) ("follow"), k_i
+the finite-depth wave number (:func:`odrc.wave_kinematics.wave_number`, h = the seabed
+depth).  Load mode "strip": d is replaced by the strip-theory load of
+:func:`odrc.strip_theory.wave_loads` (the same function: it is the physics; this reference
+checks its coupling to MuJoCo) on the level hull at the start depth, heading psi, rates
+(0, 0, r), with S' = V_rel . e_wave integrated alongside, and v', r' get T^-1 [Y, N];
+``d`` of the result is then Y (N).  Roll, pitch and heave stay at trim and are not integrated.  u, v are relative to
 the water: the current moves the position only.  ``delta(t)`` is the logged actual rudder
 angle (the plant's servo is not modelled here), so the comparison checks the hydrodynamics
 and the MuJoCo coupling, not the servo.
@@ -27,7 +32,9 @@ from scipy.integrate import solve_ivp
 
 from ..current import Current
 from ..errors import SimulationError
-from ..model import GRAVITY_M_S2
+from ..hull_geometry import neutral_spheroid
+from ..strip_theory import rotation_ned, strip_parameters, wave_loads
+from ..wave_kinematics import wave_number
 from .config import PlantConfig
 
 
@@ -106,7 +113,18 @@ def reference_trajectory(config: PlantConfig, t_grid: np.ndarray, rudder_of_t: C
     follow = wv.encounter == "follow"
     omega = np.array(wv.frequencies_rad_s, dtype=float)
     w_e = omega if follow else config.encounter_frequencies()
-    kappa = omega**2 / GRAVITY_M_S2
+    kappa = wave_number(omega, config.seabed_depth_m)
+    strip = wv.load == "strip"
+    if strip:
+        block = strip_parameters(neutral_spheroid(), wv.amplitudes_m, omega, wv.phases_rad, wv.direction_rad,
+                                 config.seabed_depth_m, n_strips=wv.strips).tolist()
+        t_inv = np.linalg.inv(model.T)
+        eps = np.array(wv.phases_rad, dtype=float)
+        depth = config.start_depth_m
+
+        def strip_yn(t: float, S: float, psi: float, r: float, proj: float) -> tuple[float, float]:
+            loads = wave_loads(block, 0, t, S, rotation_ned(psi), depth, proj, 0.0, 0.0, r)
+            return loads[1], loads[5]
     ex, ey = np.cos(wv.direction_rad), np.sin(wv.direction_rad)
     u0, ku = config.speed_m_s, 1.0 / config.speed_time_constant_s
     sampled = SampledCurrent(config, float(t_grid[-1])) if current_of_t is None else None
@@ -114,21 +132,28 @@ def reference_trajectory(config: PlantConfig, t_grid: np.ndarray, rudder_of_t: C
 
     def rhs(t: float, s: np.ndarray) -> np.ndarray:
         u, v, r, psi = s[0], s[1], s[2], s[3]
-        th = s[6:]
-        d = float(gains @ np.cos(th)) if n else 0.0
-        vdot, rdot = model.sway_yaw_acceleration(v, r, float(rudder_of_t(t)), d)
+        th = s[6:6 + n]
         cp, sp = np.cos(psi), np.sin(psi)
         vn, ve = u * cp - v * sp, u * sp + v * cp
+        if strip:
+            fy, fn = strip_yn(t, s[-1], psi, r, vn * ex + ve * ey)
+            vdot, rdot = model.sway_yaw_acceleration(v, r, float(rudder_of_t(t)), 0.0)
+            vdot, rdot = vdot + t_inv[0, 0] * fy + t_inv[0, 1] * fn, rdot + t_inv[1, 0] * fy + t_inv[1, 1] * fn
+        else:
+            d = float(gains @ np.cos(th)) if n else 0.0
+            vdot, rdot = model.sway_yaw_acceleration(v, r, float(rudder_of_t(t)), d)
         cn, ce = cur(t)
         out = np.empty_like(s)
         out[0] = ku * (u0 - u)
         out[1], out[2], out[3] = vdot, rdot, r
         out[4], out[5] = vn + cn, ve + ce
-        out[6:] = w_e - kappa * (vn * ex + ve * ey) if follow else w_e
+        out[6:6 + n] = w_e - kappa * (vn * ex + ve * ey) if follow else w_e
+        if strip:
+            out[-1] = vn * ex + ve * ey
         return out
 
     s0 = np.concatenate([[u0, config.v0_m_s, config.r0_rad_s, config.psi0_rad, 0.0, 0.0],
-                         np.array(wv.phases_rad, dtype=float)])
+                         np.array(wv.phases_rad, dtype=float), [0.0] if strip else []])
     sol = solve_ivp(rhs, (t_grid[0], t_grid[-1]), s0, method="DOP853", t_eval=t_grid,
                     rtol=rtol, atol=atol, max_step=max_step)
     if not sol.success:
@@ -136,6 +161,11 @@ def reference_trajectory(config: PlantConfig, t_grid: np.ndarray, rudder_of_t: C
     y = sol.y
     if sampled is not None:
         y[4:6] += (sampled.integral(t_grid) - sampled.integral(t_grid[:1])).T
-    theta = y[6:]
-    d = gains @ np.cos(theta) if n else np.zeros(t_grid.size)
+    theta = y[6:6 + n]
+    if strip:
+        d = np.array([strip_yn(t, S, psi, r, (u * np.cos(psi) - v * np.sin(psi)) * ex
+                               + (u * np.sin(psi) + v * np.cos(psi)) * ey)[0]
+                      for t, S, psi, r, u, v in zip(t_grid, y[-1], y[3], y[2], y[0], y[1])])
+    else:
+        d = gains @ np.cos(theta) if n else np.zeros(t_grid.size)
     return ReferenceResult(t_grid, y[0], y[1], y[2], y[3], y[4], y[5], theta, d)

@@ -1,0 +1,232 @@
+"""Strip-theory wave loads (odrc.strip_theory) against independent truths.
+
+Airy kinematics from a velocity potential differentiated numerically, Taylor's long-wave beam
+force, the slender-body yaw moment, symmetry, the finite-depth factor of the shallow scenario,
+and the compiled (numba) evaluation against the Python one, bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from odrc import wave_kinematics as wk
+from odrc.errors import ConfigError
+from odrc.hull_geometry import lamb_coefficients, neutral_spheroid
+from odrc.model import GRAVITY_M_S2, RHO_SEAWATER_KG_M3, coefficient_model, printed_model
+from odrc.strip_theory import rotation_ned, strip_parameters, wave_loads
+from odrc.waves import froude_krylov_gains
+
+HULL = neutral_spheroid()
+V = HULL.volume_m3
+RHO = RHO_SEAWATER_KG_M3
+
+
+def loads(block, t=0.0, s=0.0, psi=0.0, theta=0.0, phi=0.0, depth=5.0, proj=0.0, rates=(0.0, 0.0, 0.0)):
+    return np.array(wave_loads(block.tolist(), 0, t, s, rotation_ned(psi, theta, phi), depth, proj, *rates))
+
+
+def potential(a, w, k, h, eps, chi, t, north, east, z):
+    """Airy velocity potential phi (m^2/s) with eta = a cos(theta), theta = eps + w t - k p . e,
+    z positive down (u = grad phi): phi = -(g a / w) cosh(k (h - z)) / cosh(k h) sin(theta)."""
+    th = eps + w * t - k * (north * math.cos(chi) + east * math.sin(chi))
+    return -(GRAVITY_M_S2 * a / w) * math.cosh(k * (h - z)) / math.cosh(k * h) * math.sin(th)
+
+
+def test_airy_potential_is_the_one_of_this_phase_convention():
+    """Linear Bernoulli at the surface, eta = -(1/g) phi_t = a cos(theta); Laplace; no flow
+    through the seabed; the dispersion relation of the finite-depth wave number."""
+    a, w, h, eps, chi = 0.8, 0.9, 6.0, 0.4, 0.7
+    k = float(wk.wave_number(w, h))
+    f = lambda t=1.3, n=2.0, e=-1.0, z=2.5: potential(a, w, k, h, eps, chi, t, n, e, z)  # noqa: E731
+    d = 1e-4
+    th = eps + w * 1.3 - k * (2.0 * math.cos(chi) - 1.0 * math.sin(chi))
+    eta = -(f(t=1.3 + d, z=0.0) - f(t=1.3 - d, z=0.0)) / (2 * d) / GRAVITY_M_S2
+    assert eta == pytest.approx(a * math.cos(th), rel=1e-7)
+    lap = sum((f(**{c: x + d}) - 2 * f(**{c: x}) + f(**{c: x - d})) / d**2
+              for c, x in (("n", 2.0), ("e", -1.0), ("z", 2.5)))
+    assert abs(lap) < 1e-5 * abs(f()) * k * k + 1e-6
+    assert (f(z=h + d) - f(z=h - d)) / (2 * d) == pytest.approx(0.0, abs=1e-9)
+    assert w * w == pytest.approx(GRAVITY_M_S2 * k * math.tanh(k * h), rel=1e-14)
+
+
+@pytest.mark.parametrize("pose", [(0.0, 0.0, 0.0), (0.6, 0.2, -0.3), (-2.5, -0.1, 0.4)])
+def test_one_strip_load_is_the_fluid_acceleration_of_the_potential(pose):
+    """A one-strip hull at rest: (X, Y, Z) = masses times the body-frame fluid acceleration at
+    the CG, which is d/dt grad(phi) of the potential, differentiated numerically: this checks the
+    signs, the depth functions and the rotation of wave_loads independently of its formulas."""
+    a, w, h, eps, chi, depth, t = 0.7, 0.8, 8.0, 0.3, 1.1, 4.0, 2.1
+    k = float(wk.wave_number(w, h))
+    block = strip_parameters(HULL, [a], [w], [eps], chi, h, n_strips=1)
+    got = loads(block, t=t, psi=pose[0], theta=pose[1], phi=pose[2], depth=depth)
+    d = 1e-3
+    f = lambda t, n, e, z: potential(a, w, k, h, eps, chi, t, n, e, z)  # noqa: E731
+
+    def velocity(tt):
+        return np.array([(f(tt, d, 0, depth) - f(tt, -d, 0, depth)) / (2 * d),
+                         (f(tt, 0, d, depth) - f(tt, 0, -d, depth)) / (2 * d),
+                         (f(tt, 0, 0, depth + d) - f(tt, 0, 0, depth - d)) / (2 * d)])
+    acc_ned = (velocity(t + d) - velocity(t - d)) / (2 * d)
+    acc_body = np.array(rotation_ned(*pose)).reshape(3, 3).T @ acc_ned
+    k1 = lamb_coefficients(HULL).k1
+    want = RHO * V * np.array([1.0 + k1, 2.0, 2.0]) * acc_body
+    np.testing.assert_allclose(got[:3], want, rtol=1e-5, atol=1e-5 * np.abs(want).max())
+    assert got[3] == 0.0 and abs(got[5]) < 1e-9 * np.abs(want).max()   # one strip at the CG
+
+
+def test_long_wave_beam_force_is_todays_froude_krylov_gain():
+    """Beam sea, level hull at rest: Y peaks at rho V (1 + C_a) omega^2 a F_h (Taylor 1928), the
+    finite-depth Froude-Krylov gain, for any wavelength (the phase is uniform along the hull)."""
+    w = np.array([0.3, 0.6, 1.2])
+    a = np.array([1.0, 0.7, 0.2])
+    for h in (20.0, 5.5):
+        gains = froude_krylov_gains(w, a, 5.0, V, water_depth_m=h)
+        for i in range(3):
+            block = strip_parameters(HULL, a[i:i + 1], w[i:i + 1], [0.0], math.pi / 2, h)
+            y = loads(block, t=-0.5 * math.pi / w[i])[1]        # sin(theta) = -1
+            assert y == pytest.approx(gains[i], rel=1e-12)
+
+
+def test_deep_water_gain_is_the_limit_of_the_finite_depth_one():
+    w = np.linspace(0.3, 2.0, 9)
+    a = np.ones(9)
+    deep = froude_krylov_gains(w, a, 5.0, V)
+    np.testing.assert_allclose(froude_krylov_gains(w, a, 5.0, V, water_depth_m=1e4), deep, rtol=1e-14)
+    assert not np.allclose(froude_krylov_gains(w, a, 5.0, V, water_depth_m=8.0), deep, rtol=1e-2)
+
+
+@pytest.mark.parametrize("chi", [math.pi, 0.0])
+def test_hull_off_a_head_or_following_sea_gets_the_sway_of_the_fluid_acceleration(chi):
+    """Heading 8 deg off the wave direction (head sea chi = pi, following chi = 0): the sway load
+    is not zero and has the sign of the transverse fluid acceleration at the CG; aligned, zero."""
+    w, a, h = 0.7, 1.0, 20.0
+    k = float(wk.wave_number(w, h))
+    block = strip_parameters(HULL, [a], [w], [0.0], chi, h)
+    fh, _ = wk.depth_factors(k, 5.0, h)
+    psi = math.radians(8.0)
+    beta = chi - psi
+    ts = np.linspace(0.0, 2 * math.pi / w, 41)
+    y = np.array([loads(block, t=t, psi=psi)[1] for t in ts])
+    ay = np.sin(beta) * -a * w * w * fh * np.sin(w * ts)     # e . y_b times the acceleration along e
+    big = np.abs(ay) > 0.3 * np.abs(ay).max()
+    assert np.all(np.sign(y[big]) == np.sign(ay[big]))
+    assert np.abs(y).max() > 0.1 * froude_krylov_gains(np.array([w]), np.array([a]), 5.0, V, water_depth_m=h)[0] \
+        * abs(math.sin(psi))
+    aligned = np.array([loads(block, t=t)[1] for t in ts])
+    assert np.abs(aligned).max() < 1e-9 * np.abs(y).max()
+
+
+@pytest.mark.parametrize("n_strips, rtol", [(20, 5e-3), (400, 2e-5)])
+def test_oblique_long_wave_yaw_moment_is_the_slender_body_formula(n_strips, rtol):
+    """45 deg, omega = 0.2 rad/s in deep water (k L = 0.023), at rest, theta = 0 at the CG:
+    N = (1 + C_a) rho k cos(beta) sin(beta) a omega^2 F_h integral S xi^2 dxi, integral = V a^2 / 5
+    (module docstring of odrc.strip_theory).  20 strips: 0.41 % (the midpoint rule on xi^2)."""
+    w, a, h, z, beta = 0.2, 1.0, 1e4, 5.0, math.pi / 4
+    k = float(wk.wave_number(w, h))
+    fh, _ = wk.depth_factors(k, z, h)
+    block = strip_parameters(HULL, [a], [w], [0.0], beta, h, n_strips=n_strips)
+    n = loads(block, depth=z)[5]
+    want = 2.0 * RHO * k * math.cos(beta) * math.sin(beta) * a * w * w * fh * V * HULL.a**2 / 5.0
+    assert n == pytest.approx(want, rel=rtol)
+
+
+def test_beam_sea_over_a_symmetric_hull_gives_no_yaw_moment():
+    w = np.array([0.5, 0.9, 1.4])
+    block = strip_parameters(HULL, [1.0, 0.5, 0.2], w, [0.1, 2.0, 4.0], math.pi / 2, 20.0)
+    out = np.array([loads(block, t=t, proj=0.3) for t in np.linspace(0, 20, 50)])
+    assert np.abs(out[:, 1]).max() > 1e3
+    assert np.abs(out[:, 5]).max() < 1e-9 * np.abs(out[:, 1]).max() * HULL.a
+
+
+def test_encounter_frequency_scales_the_diffraction_part():
+    """At speed P along e, the added-mass part sees omega_e = omega - k P: Y = rho V a omega F_h
+    (omega + omega_e) in a beam sea whose P is set (the hull moving along e)."""
+    w, h, P = 0.8, 20.0, 1.5
+    k = float(wk.wave_number(w, h))
+    fh, _ = wk.depth_factors(k, 5.0, h)
+    block = strip_parameters(HULL, [1.0], [w], [0.0], math.pi / 2, h)
+    y = loads(block, t=-0.5 * math.pi / w, proj=P)[1]
+    assert y == pytest.approx(RHO * V * w * fh * (w + (w - k * P)), rel=1e-12)
+
+
+def test_shallow_scenario_particle_velocity_factor():
+    """shallow: h = 5 m, hull at 4 m.  Per component the horizontal orbital velocity (and the
+    beam load) is cosh(k (h - z)) / sinh(k h) / exp(-omega^2 z / g) times the deep-water value:
+    3.15 at 0.47 rad/s, 1.90 at the spectral peak 0.89 rad/s, 1.44 at 1.73 rad/s."""
+    from odrc.scenario import load_scenario
+    from odrc.scenario_objects import build_sea
+
+    sea = build_sea(load_scenario("shallow"))
+    k = wk.wave_number(sea.omega, 5.0)
+    fh, _ = wk.depth_factors(k, 4.0, 5.0)
+    factor = fh / np.exp(-sea.omega**2 / GRAVITY_M_S2 * 4.0)
+    np.testing.assert_allclose(factor[[0, 3, -1]], [3.146, 1.896, 1.435], atol=1e-3)
+    for i in (0, 3, 9):
+        def beam_y(depth_m, i=i):
+            block = strip_parameters(HULL, sea.amplitudes[i:i + 1], sea.omega[i:i + 1], [0.0], math.pi / 2, depth_m)
+            return loads(block, t=-0.5 * math.pi / sea.omega[i], depth=4.0)[1]
+        assert beam_y(5.0) / beam_y(1e4) == pytest.approx(factor[i], rel=1e-9)
+
+
+def test_strip_block_checks():
+    with pytest.raises(ConfigError, match="^wave.strips"):
+        strip_parameters(HULL, [1.0], [0.5], [0.0], 0.0, 20.0, n_strips=0)
+    with pytest.raises(ConfigError, match="amplitudes, frequencies, phases"):
+        strip_parameters(HULL, [1.0, 2.0], [0.5], [0.0], 0.0, 20.0)
+
+
+def test_plant_config_strip_mode_checks():
+    from odrc.plant import PlantConfig, WaveConfig
+
+    with pytest.raises(ConfigError, match="^wave.encounter"):
+        WaveConfig((0.5,), (1.0,), amplitudes_m=(1.0,), load="strip")
+    with pytest.raises(ConfigError, match="^wave.amplitudes_m"):
+        WaveConfig((0.5,), (1.0,), encounter="follow", load="strip")
+    with pytest.raises(ConfigError, match="^wave.strips"):
+        WaveConfig((0.5,), (1.0,), encounter="follow", amplitudes_m=(1.0,), load="strip", strips=0)
+    with pytest.raises(ConfigError, match="^wave.load"):
+        WaveConfig(load="morison")
+    wave = WaveConfig((0.5,), (1.0,), encounter="follow", amplitudes_m=(1.0,), load="strip")
+    with pytest.raises(ConfigError, match="mass matrix T"):
+        PlantConfig(printed_model(), wave=wave)
+    PlantConfig(coefficient_model(), wave=wave)
+
+
+def test_compiled_wave_loads_equal_python_bit_for_bit():
+    """jit_kernel's compiled wave_loads against the Python function at random poses, inside and
+    outside the water column (clipped depths), 10 components and 20 strips."""
+    from odrc.plant import fastpath
+
+    wl = fastpath.jit_kernel()["wave_loads"]
+    rng = np.random.default_rng(3)
+    w = np.linspace(0.4, 1.8, 10)
+    block = strip_parameters(HULL, rng.uniform(0.1, 1.0, 10), w, rng.uniform(0, 6, 10), 0.6, 6.0,
+                             z_axis_m=-0.05)
+    lst = block.tolist()
+    for _ in range(200):
+        R = rotation_ned(*rng.uniform(-3, 3, 3))
+        args = (float(rng.uniform(0, 500)), float(rng.normal(0, 100)), R, float(rng.uniform(-1, 7)),
+                float(rng.normal(0, 2)), *rng.normal(0, 0.3, 3).tolist())
+        a = np.array(wave_loads(lst, 0, *args))
+        b = np.array(wl(block, 0, *args))
+        assert a.tobytes() == b.tobytes(), a - b
+
+
+def test_plant_in_a_head_sea_feels_sway_once_it_turns():
+    """The old load was exactly zero in head and following seas; the strip load is not, as soon
+    as the hull's heading moves off the wave direction."""
+    from odrc.plant import Plant, PlantConfig, WaveConfig
+
+    wave = WaveConfig((0.6, 0.9), (0.0, 0.0), (0.3, 1.2), direction_rad=math.pi, encounter="follow",
+                      amplitudes_m=(1.0, 0.5), load="strip")
+    cfg = PlantConfig(coefficient_model(), wave=wave, callback="compiled")
+    with Plant(cfg) as plant:
+        plant.step(0.0, 250)
+        assert abs(plant.measurement().wave_d) < 1e-6      # aligned: no sway force
+        ys = []
+        for _ in range(100):
+            plant.step(math.radians(10.0), 25)
+            ys.append(plant.measurement().wave_d)
+    assert max(abs(y) for y in ys) > 100.0

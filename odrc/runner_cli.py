@@ -55,6 +55,10 @@ def add_run_commands(sub: argparse._SubParsersAction, peers: Sequence[PeerPilot]
     add_scenario_argument(p)
     p.add_argument("--controller", choices=IN_PROCESS_NAMES, default=None)
     p.add_argument("--duration", type=float, default=None, metavar="S")
+    p.add_argument("--screenshot", default=None, metavar="PATH",
+                   help="no window: run, then write the last frame as PNG (offscreen; EGL without a display)")
+    p.add_argument("--free-camera", action="store_true",
+                   help="start with a free camera instead of one that follows the hull")
     p.set_defaults(handler=_view)
 
 
@@ -100,7 +104,7 @@ def has_display() -> bool:
 
 
 def _view(args: argparse.Namespace) -> int:
-    if not has_display():
+    if args.screenshot is None and not has_display():
         print("odrc: error: odrc view needs a display, and none was found (DISPLAY and WAYLAND_DISPLAY are "
               "unset); use 'odrc run' for headless runs, or run under a desktop or xvfb-run", file=sys.stderr)
         return 2
@@ -108,4 +112,5 @@ def _view(args: argparse.Namespace) -> int:
     from .scenario import load_scenario
 
     controller = ALIASES.get(args.controller, args.controller)
-    return view_scenario(load_scenario(args.scenario), controller=controller, duration_s=args.duration)
+    return view_scenario(load_scenario(args.scenario), controller=controller, duration_s=args.duration,
+                         screenshot=args.screenshot, camera="free" if args.free_camera else "track")

@@ -134,3 +134,46 @@ def orbital_amplitudes(omega: np.ndarray | float, amplitude_m: np.ndarray | floa
     fh, fv = depth_factors(k, point_depth_m, depth_m)
     fh = np.where(w > 0, fh, 0.0)
     return {"k": k, "u": a * w * fh, "w": a * w * fv, "u_dot": a * w * w * fh, "w_dot": a * w * w * fv}
+
+
+def surface_elevation(phases_rad: np.ndarray | float, wave_number_rad_m: np.ndarray | float,
+                      amplitude_m: np.ndarray | float, direction_rad: float,
+                      north_m: np.ndarray | float, east_m: np.ndarray | float) -> np.ndarray:
+    """Free-surface elevation eta (m, up) of a sum of long-crested Airy components around a point.
+
+    eta(p) = sum_i a_i cos(theta_i - k_i (p - p_ref) . e),   e = (cos chi, sin chi)
+
+    (e.g. Faltinsen 1990, eqs. (2.1) and (2.7); Dean & Dalrymple 1991, ch. 3: the linear
+    elevation a cos(omega t - k x + eps) summed over components), with theta_i the phase of
+    component i at the reference point p_ref (the plant's :meth:`odrc.plant.Plant.wave_phases`
+    at the hull, eps_i + omega_i t - k_i S) and (north, east) = p - p_ref in NED.  A point
+    down-wave of p_ref (larger (p - p_ref) . e) sees the crest later: the waves travel along e.
+
+    Parameters
+    ----------
+    phases_rad : (N,) array_like
+        theta_i at the reference point (rad).
+    wave_number_rad_m : (N,) array_like
+        k_i (rad/m), >= 0 (from :func:`wave_number`; 0 makes the component uniform in space).
+    amplitude_m : (N,) array_like
+        Elevation amplitudes a_i (m).
+    direction_rad : float
+        chi, the direction the waves propagate to (rad, NED: 0 north, pi/2 east).
+    north_m, east_m : array_like
+        Offsets of the points from p_ref (m), broadcast against each other; any shape.
+
+    Returns
+    -------
+    ndarray
+        eta at every point, the broadcast shape of ``north_m`` and ``east_m``; zeros for N = 0.
+    """
+    th = np.atleast_1d(np.asarray(phases_rad, dtype=float))
+    k = np.atleast_1d(np.asarray(wave_number_rad_m, dtype=float))
+    a = np.atleast_1d(np.asarray(amplitude_m, dtype=float))
+    if not (th.ndim == k.ndim == a.ndim == 1 and th.size == k.size == a.size):
+        raise ConfigError(f"surface_elevation: phases, wave numbers and amplitudes must be 1-D of one length, "
+                          f"got shapes {th.shape}, {k.shape} and {a.shape}")
+    dn, de = np.broadcast_arrays(np.asarray(north_m, dtype=float), np.asarray(east_m, dtype=float))
+    along = dn * np.cos(direction_rad) + de * np.sin(direction_rad)          # (p - p_ref) . e
+    arg = th[:, None] - k[:, None] * along.reshape(1, -1)                      # (N, points)
+    return (a @ np.cos(arg)).reshape(along.shape)

@@ -1,7 +1,7 @@
 """Real-time factor of the full plant against the same MJCF without the hydrodynamics callback.
 
 Run: ``python bench/plant_speed.py [--seconds 60] [--integrator rk4|euler] [--components 10]
-[--callback both|python|compiled] [--clock wall|cpu] [--strips 20]``
+[--callback both|python|compiled] [--clock wall|cpu] [--strips 20] [--dof 3|6]``
 
 Full plant: coefficient model (signed), 10 wave components with encounter "follow", current
 with Gauss-Markov speed and direction, a rudder command changed every 10 steps (25 Hz
@@ -18,7 +18,8 @@ counted).
 
 Strip theory: the same plant with ``load = "strip"`` (odrc.strip_theory: ``--strips`` strips x
 ``--components`` components at every evaluation, 4 per RK4 step), timed with each callback
-too; ``--strips 0`` leaves it out.
+too; ``--strips 0`` leaves it out.  ``--dof 6``: every plant variant with six degrees of
+freedom (``PlantConfig.dof``, odrc.six_dof in the kernel; the strip axis BG above the CG).
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ from odrc.plant import Plant, PlantConfig, WaveConfig, load_model
 from odrc.waves import discretise_spectrum, froude_krylov_gains
 
 
-def make_config(integrator: str, n_components: int, strips: int = 0) -> PlantConfig:
+def make_config(integrator: str, n_components: int, strips: int = 0, dof: int = 3) -> PlantConfig:
     """The benchmark plant; ``strips`` > 0: load mode "strip" with that many strips."""
     comps = discretise_spectrum(None, 0.3, 2.0, n_components, seed=1, significant_height_m=2.0)
     gains = froude_krylov_gains(comps.omega, comps.amplitude_m, 5.0, 6.62)
@@ -45,7 +46,8 @@ def make_config(integrator: str, n_components: int, strips: int = 0) -> PlantCon
     wave = WaveConfig(comps.omega, gains, comps.phase_rad, direction_rad=math.radians(30), encounter="follow",
                       amplitudes_m=comps.amplitude_m, **load)
     current = CurrentConfig(0.3, math.radians(90), speed_std_m_s=0.05, direction_std_rad=0.1, time_constant_s=60.0, seed=3)
-    return PlantConfig(coefficient_model(reading="signed"), integrator=integrator, wave=wave, current=current)
+    return PlantConfig(coefficient_model(reading="signed"), integrator=integrator, wave=wave, current=current,
+                       dof=dof)
 
 
 def rudder_schedule(n_control: int) -> np.ndarray:
@@ -106,12 +108,14 @@ def main() -> None:
     ap.add_argument("--clock", choices=("wall", "cpu"), default="wall",
                     help="wall clock, or the process's CPU time (steadier on a shared machine)")
     ap.add_argument("--strips", type=int, default=20, help="strips of the strip-theory case (0: no such case)")
+    ap.add_argument("--dof", type=int, choices=(3, 6), default=3, help="degrees of freedom of the plant")
     a = ap.parse_args()
     clock = time.monotonic if a.clock == "wall" else time.process_time
-    cfg = make_config(a.integrator, a.components)
+    cfg = make_config(a.integrator, a.components, dof=a.dof)
     steps = int(round(a.seconds / cfg.physics_dt_s))
     print(f"mujoco {mujoco.__version__}, integrator {a.integrator}, dt {cfg.physics_dt_s} s, "
-          f"{a.components} wave components (follow), Gauss-Markov current, {steps} steps, {a.clock} clock")
+          f"{a.components} wave components (follow), Gauss-Markov current, {steps} steps, {a.clock} clock, "
+          f"dof {a.dof}")
     variants = ["python", "compiled"] if a.callback == "both" else [a.callback]
     if "compiled" in variants:
         from odrc.plant import fastpath
@@ -127,8 +131,9 @@ def main() -> None:
         runs += [(f"{v:8s} full plant + measurement", run_plant, c),
                  (f"{v:8s} full plant, step only   ", run_plant_no_measure, c)]
         if a.strips > 0:
-            cs = dataclasses.replace(make_config(a.integrator, a.components, a.strips), callback=v)
-            runs += [(f"{v:8s} strip theory ({a.strips} strips) + meas.", run_plant, cs)]
+            cs = dataclasses.replace(make_config(a.integrator, a.components, a.strips, a.dof), callback=v)
+            runs += [(f"{v:8s} strip theory ({a.strips} strips) + meas.", run_plant, cs),
+                     (f"{v:8s} strip theory ({a.strips} strips), step only", run_plant_no_measure, cs)]
     best = {}
     for _ in range(max(1, a.repeat)):   # interleaved, so that a load change hits every variant
         for label, run, c in runs:

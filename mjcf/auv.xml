@@ -13,6 +13,10 @@
       revolution, so pitch = yaw).
     Ix = 1249.0 kg m^2 = m R^2 / 2 with R = 0.6068 m, the radius of the cylinder of length L
       that displaces m / rho = 6.618 m^3 (neutral buoyancy).
+  Centre of buoyancy: site "buoyancy" at (0, 0, BG) FLU, BG = 0.02 m above the COM (Fossen's
+    REMUS 100 value; roll period 6.1 s).  The 6-DOF plant (PlantConfig.dof = 6) reads BG from
+    this site (odrc.plant.kernel.parameters), the one place it is set: its roll and pitch
+    restoring B BG and the lever of the strip-theory wave loads, which act on the hull axis.
   These are rigid-body values only: added mass and all hydrodynamics come from the plant's
   callback (odrc.plant.hydro), which prescribes the hull's accelerations exactly.
 
@@ -59,19 +63,23 @@
       <freejoint name="hull"/>
       <inertial pos="0 0 0" mass="6783.1" diaginertia="1249.0 13870.8 13870.8"/>
       <camera name="chase" mode="track" pos="-14 -8 4" xyaxes="0.5 -0.866 0 0.2 0.115 0.97"/>
-      <!-- collision: capsule of radius 0.6 m and overall length 5.72 m -->
+      <!-- collision: capsule of radius 0.6 m and overall length 5.72 m (kept: the shallow
+           scenario's 0.4 m keel clearance is measured against it) -->
       <geom name="hull_collision" type="capsule" fromto="-2.26 0 0 2.26 0 0" size="0.6"
             group="3" rgba="1 1 1 0.1" contype="1" conaffinity="1" friction="0.6 0.005 0.0001"/>
-      <!-- visual: prolate spheroid 5.72 m x 1.2 m, sail, stern planes and fixed fin -->
-      <geom name="hull_visual" type="ellipsoid" size="2.86 0.6 0.6" material="hull"
+      <!-- visual: the neutral prolate spheroid of odrc.hull_geometry (semi-axes 2.86 m and
+           0.7432 m: it displaces m / rho), the body the strip theory integrates over; sail,
+           stern planes and fixed fin -->
+      <geom name="hull_visual" type="ellipsoid" size="2.86 0.7432 0.7432" material="hull"
             contype="0" conaffinity="0" mass="0"/>
-      <geom name="sail" type="box" pos="0.9 0 0.7" size="0.45 0.06 0.25" material="fin"
+      <geom name="sail" type="box" pos="0.9 0 0.95" size="0.45 0.06 0.25" material="fin"
             contype="0" conaffinity="0" mass="0"/>
       <geom name="stern_planes" type="box" pos="-2.35 0 0" size="0.2 0.75 0.02" material="fin"
             contype="0" conaffinity="0" mass="0"/>
       <geom name="upper_fin" type="box" pos="-2.35 0 0.35" size="0.2 0.02 0.3" material="fin"
             contype="0" conaffinity="0" mass="0"/>
       <site name="imu" pos="0 0 0" size="0.05"/>
+      <site name="buoyancy" pos="0 0 0.02" size="0.05"/>
 
       <body name="rudder" pos="-2.72 0 -0.45">
         <inertial pos="0 0 0" mass="0.001" diaginertia="1e-5 1e-5 1e-5"/>

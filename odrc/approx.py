@@ -185,7 +185,7 @@ def successive_approximation(design: OdrcDesign, x0: np.ndarray, w0: np.ndarray,
     Acl = model.A - S @ P
     Phi_f, Gam_f = zoh_matrices(Acl, dt)       # forward, (26)
     Phi_b, Gam_b = zoh_matrices(Acl.T, dt)     # backward in s = tf - t, (25)
-    exo_in = w @ (model.D.reshape(-1, 1) @ design.H - S @ Pbar).T  # (D H - S P_bar) w
+    exo_in = w @ (design.E - S @ Pbar).T  # (E - S P_bar) w, E = D H
     Pbar_w = w @ Pbar.T
     BtR = np.linalg.solve(design.R, model.B.reshape(1, -1))  # R^-1 B^T
 
@@ -227,7 +227,7 @@ class ClosedLoop:
 
 def closed_loop(design: OdrcDesign, x0: np.ndarray, w0: np.ndarray, t: np.ndarray,
                 g: np.ndarray | None = None, *, rtol: float = 1e-8, atol: float = 1e-10) -> ClosedLoop:
-    """Apply u_N = -R^-1 B^T [P x + P_bar w + g^(N)(t)] to x' = A x + B u + D H w + f(x).
+    """Apply u_N = -R^-1 B^T [P x + P_bar w + g^(N)(t)] to x' = A x + B u + E w + f(x), E = D H.
 
     ``g`` is given on the grid ``t`` and interpolated linearly; ``None`` means g = 0 (the k = 1
     law: LQR with wave feed-forward).  Stops early, with ``diverged=True`` and J = inf, when
@@ -247,17 +247,27 @@ def closed_loop(design: OdrcDesign, x0: np.ndarray, w0: np.ndarray, t: np.ndarra
     # w(t) = [a cos(om t) + b sin(om t), om (b cos - a sin)]: only d = H w and Kw w are needed,
     # so fold both into sums of cos and sin with precomputed weights (no per-call matrices).
     a, b = w0[:n], np.where(om > 0, w0[n:] / np.where(om > 0, om, 1.0), 0.0)
-    Hv = design.H[0, :n]
-    d_cos, d_sin = Hv * a, Hv * b
     k_cos = Kw[:n] * a + Kw[n:] * om * b
     k_sin = Kw[:n] * b - Kw[n:] * om * a
+    if design.D is None:     # the paper's scalar d = H w through D
+        Hv, Dv = design.H[0, :n], model.D
+        d_cos, d_sin = Hv * a, Hv * b
+
+        def exo(c, s):
+            return Dv * (d_cos @ c + d_sin @ s)
+    else:                    # E w = E1 (a c + b s) + E2 om (b c - a s), E = [E1, E2] = D H
+        E1, E2 = design.E[:, :n], design.E[:, n:]
+        e_cos, e_sin = (E1 * a + E2 * (om * b)).T, (E1 * b - E2 * (om * a)).T    # (n, 4)
+
+        def exo(c, s):
+            return c @ e_cos + s @ e_sin
     Acl = model.A - np.outer(model.B, K)
-    Bv, Dv, G, reading = model.B, model.D, model.G, model.reading
+    Bv, G, reading = model.B, model.G, model.reading
 
     def rhs(tt, x):
         c, s = np.cos(om * tt), np.sin(om * tt)
         u_ff = -(k_cos @ c + k_sin @ s) - np.interp(tt, t, gB)
-        xd = Acl @ x + Bv * u_ff + Dv * (d_cos @ c + d_sin @ s)
+        xd = Acl @ x + Bv * u_ff + exo(c, s)
         v, r = x[0], x[1]
         if reading == "signed":
             phi = (v * abs(v), r * abs(r), v * abs(r), abs(v) * r)

@@ -39,13 +39,16 @@ def design_without_observer(scenario, sea=None):
     """
     from . import waves
     from .design import OdrcDesign, solve_feedforward_gain, solve_riccati
-    from .scenario_objects import build_model, build_sea
+    from .scenario_objects import build_model, build_sea, strip_disturbance_model
 
     model = build_model(scenario)
     sea = build_sea(scenario) if sea is None else sea
     F, H = waves.exosystem(sea.design_frequencies, sea.gains)
+    D = None
+    if sea.load == "strip" and sea.n:       # d = [Y, N], E = D H (build_design)
+        H, D = strip_disturbance_model(scenario, model, sea)
     F = np.asarray(F, float).reshape(np.shape(F)[0], np.shape(F)[0])
-    H = np.asarray(H, float).reshape(1, F.shape[0])
+    H = np.asarray(H, float).reshape(-1 if F.shape[0] else 1, F.shape[0])
     Q = np.asarray(scenario.Q, float)
     R = np.atleast_2d(np.asarray(scenario.R, float))
     P = solve_riccati(model.A, model.B, Q, R)
@@ -54,9 +57,9 @@ def design_without_observer(scenario, sea=None):
     if F.shape[0] == 0:
         Pbar = np.zeros((4, 0))
     else:
-        Pbar = solve_feedforward_gain(model.A, model.B, R, P, model.D, F, H)
+        Pbar = solve_feedforward_gain(model.A, model.B, R, P, model.D if D is None else D, F, H)
     Kw = np.linalg.solve(R, Bt @ Pbar)
-    return OdrcDesign(model, Q, R, F, H, P, Pbar, K, Kw, np.zeros((F.shape[0], 1)))
+    return OdrcDesign(model, Q, R, F, H, P, Pbar, K, Kw, np.zeros((F.shape[0], H.shape[0])), D)
 
 
 def approx_report(scenario, iterations: int | None = None, horizon_s: float | None = None,

@@ -31,7 +31,7 @@ def design_report(scenario) -> dict:
 
     d = build_design(scenario)
     return {"scenario": scenario.name, "A": _matrix(d.model.A), "B": _matrix(d.model.B.reshape(-1, 1)),
-            "D": _matrix(d.model.D.reshape(-1, 1)), "Q": _matrix(d.Q), "R": _matrix(d.R), "P": _matrix(d.P),
+            "D": _matrix(d.disturbance_input), "Q": _matrix(d.Q), "R": _matrix(d.R), "P": _matrix(d.P),
             "Pbar": _matrix(d.Pbar), "K": _matrix(d.K), "Kw": _matrix(d.Kw), "L": _matrix(d.L),
             "F": _matrix(d.F), "H": _matrix(d.H), "closed_loop_poles": _pairs(d.closed_loop_poles),
             "observer_poles": _pairs(d.observer_poles)}

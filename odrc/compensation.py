@@ -191,7 +191,7 @@ class ClosedLoopTranscription:
         m, P, Pbar, S = design.model, design.P, design.Pbar, design.S
         self.Phi, self.Gam = zoh_matrices(m.A - S @ P, h)
         self.w = exosystem_trajectory(design.F, np.asarray(w0, float), self.t)
-        E = m.D.reshape(-1, 1) @ design.H - S @ Pbar
+        E = design.E - S @ Pbar                      # exosystem input E = D H
         Ew = self.w @ E.T
         self.cE = 0.5 * (Ew[1:] + Ew[:-1]) @ self.Gam.T          # Gamma (E w) held
         self.GB = self.Gam @ m.B

@@ -226,7 +226,7 @@ def solve_tpbv(design: OdrcDesign, x0: np.ndarray, w0: np.ndarray, horizon_s: fl
     x0, w0 = _check_inputs(design, x0, w0, horizon_s)
     model = design.model
     A, Q, S, P, Pbar, F = model.A, design.Q, design.S, design.P, design.Pbar, design.F
-    DH = model.D.reshape(-1, 1) @ design.H
+    DH = design.E                                  # E = D H, (7) with (15)
     BtR = np.linalg.solve(design.R, model.B.reshape(1, -1))[0]    # R^-1 B^T
     w_tf = exosystem_trajectory(F, w0, np.array([horizon_s]))[0]
 
@@ -291,7 +291,7 @@ def _rk4_setup(design: OdrcDesign, w0, horizon_s, n_segments, substeps):
     n = n_segments * substeps
     t_nodes = np.linspace(0.0, horizon_s, n + 1)
     t_half = t_nodes[:-1] + 0.5 * h
-    DHv = (design.model.D.reshape(-1, 1) @ design.H)
+    DHv = design.E                                     # E = D H
     d_nodes = exosystem_trajectory(design.F, w0, t_nodes) @ DHv.T     # (n+1, 4)
     d_half = exosystem_trajectory(design.F, w0, t_half) @ DHv.T        # (n, 4)
     return h, n, t_nodes, d_nodes, d_half

@@ -69,6 +69,12 @@ def _numlist(length=None, lo=None, hi=None, minlen=0) -> _Check:
     return check
 
 
+def _dof(key, v):
+    if isinstance(v, bool) or v not in (3, 6):
+        raise ConfigError(f"{key} = {v!r}: expected 3 or 6")
+    return int(v)
+
+
 def _optional(inner) -> _Check:
     def check(key, v):
         return None if v is None else inner(key, v)
@@ -101,6 +107,9 @@ SCHEMA: dict[str, dict[str, tuple[_Check, Any]]] = {
         "speed_m_s": (_num(0.0, 10.0, lo_open=True), 2.0),
         "yaw_inertia_kg_m2": (_optional(_num(1.0, 1e7)), None),
         "nonlinear_scale": (_num(0.0, 10.0), 1.0),
+        # degrees of freedom of the MuJoCo plant: 3 (planar) or 6; None = 6 for "coefficients",
+        # 3 for "printed" (the paper's reproduction stays planar), see Scenario.dof
+        "dof": (_optional(_dof), None),
     },
     "weights": {
         "Q_diag": (_numlist(4, 0.0, 1e6), [1.0, 1.0, 1.0, 1.0]),
@@ -203,6 +212,16 @@ class Scenario:
     def R(self) -> float:
         return float(self.sections["weights"]["R"])
 
+    @property
+    def dof(self) -> int:
+        """Degrees of freedom of the plant: ``[model] dof``, default 6 for the coefficient model
+        and 3 for the printed one (which has no mass matrix, and whose reproduction of the
+        paper stays planar)."""
+        d = self.sections["model"]["dof"]
+        if d is None:
+            return 6 if self.sections["model"]["kind"] == "coefficients" else 3
+        return int(d)
+
     def with_overrides(self, overrides: dict[str, dict[str, Any]]) -> "Scenario":
         """A new scenario with ``{section: {key: value}}`` replaced (values in file units), revalidated."""
         raw = {sec: dict(vals) for sec, vals in self.sections.items() if sec}
@@ -255,6 +274,10 @@ def scenario_from_dict(raw: dict[str, Any], source: str | None = None) -> Scenar
 
 def _cross_check(s: dict[str, dict[str, Any]]) -> None:
     """Checks that involve more than one key."""
+    m = s["model"]
+    if m["dof"] == 6 and m["kind"] != "coefficients":
+        raise ConfigError(f"model.dof = 6: expected model.kind = \"coefficients\" (the 6-DOF hull needs the mass "
+                          f"matrix of Table 2), got {m['kind']!r}")
     w = s["wave"]
     if w["omega_max_rad_s"] <= w["omega_min_rad_s"]:
         raise ConfigError(f"wave.omega_max_rad_s = {w['omega_max_rad_s']!r}: expected a number > "

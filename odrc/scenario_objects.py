@@ -13,6 +13,7 @@ import numpy as np
 
 from . import waves, wave_kinematics
 from .design import OdrcDesign, design_odrc, observer_poles
+from .errors import ConfigError
 from .model import HULL_MASS_KG, RHO_SEAWATER_KG_M3, SwayYawModel, coefficient_model, printed_model
 from .scenario import Scenario
 
@@ -136,14 +137,55 @@ def build_sea(sc: Scenario, seed: int | None = None) -> Sea:
                w["strips"])
 
 
+def strip_disturbance_model(sc: Scenario, model: SwayYawModel, sea: Sea) -> tuple[np.ndarray, np.ndarray]:
+    """H (2, 2N) and D (4, 2) of the design's disturbance d = [Y, N] = H w for load = "strip".
+
+    The plant's strip theory linearised about the nominal run (heading of
+    :func:`nominal_heading_rad`, surge u0, the start depth, level hull, no rates;
+    :func:`odrc.strip_theory.nominal_load_gains`) gives per component Y_i = Yc_i cos theta_i
+    + Ys_i sin theta_i and N_i likewise.  With the exosystem state w = [cos theta_i,
+    -omega_e,i sin theta_i] (13)-(15) (omega_e,i = omega_i - k_i u0 cos beta, signed, the rate of
+    theta_i), H = [[Yc, -Ys / omega_e], [Nc, -Ns / omega_e]], and the load enters (v', r') as
+    T^-1 [Y, N] like in the plant: D = [T^-1; 0], so E = D H replaces the paper's D H of (7).
+    """
+    from .hull_geometry import neutral_spheroid
+    from .strip_theory import nominal_load_gains, strip_parameters
+
+    if model.T is None:
+        raise ConfigError(f"model: load = 'strip' needs a model with its inertia matrix T ({model.name})")
+    depth = sc.sections["plant"]["seabed_depth_m"]
+    speed = sc.sections["model"]["speed_m_s"]
+    heading = nominal_heading_rad(sc)
+    # the plant's block (odrc.plant.kernel.parameters): the hull's spheroid, the CG on its axis
+    block = strip_parameters(neutral_spheroid(), sea.amplitudes, sea.omega, sea.phases, sea.direction_rad,
+                             depth, n_strips=sea.strips, z_axis_m=0.0)
+    Yc, Ys, Nc, Ns = nominal_load_gains(block, heading, speed, sc.sections["plant"]["start_depth_m"])
+    k = wave_kinematics.wave_number(sea.omega, depth)
+    we = wave_kinematics.encounter_frequency(sea.omega, k, speed, sea.direction_rad - heading)
+    if np.any(np.abs(we) < 1e-9):
+        raise ConfigError("wave: a component is seen at encounter frequency 0 on the nominal run; "
+                          "the exosystem cannot represent it (change direction_deg or the frequencies)")
+    H = np.block([[Yc, -Ys / we], [Nc, -Ns / we]])
+    D = np.zeros((4, 2))
+    D[:2] = np.linalg.inv(model.T)
+    return H, D
+
+
 def build_design(sc: Scenario, model: SwayYawModel | None = None, sea: Sea | None = None) -> OdrcDesign:
-    """P, P_bar, K, Kw and L for the scenario (eqs (20), (21), (28))."""
+    """P, P_bar, K, Kw and L for the scenario (eqs (20), (21), (28)).
+
+    Load "disturbance" (and "froude-krylov"): the paper's scalar d = H w through the model's D.
+    Load "strip": d = [Y, N] of :func:`strip_disturbance_model`, E = D H with D = [T^-1; 0].
+    """
     model = build_model(sc) if model is None else model
     sea = build_sea(sc) if sea is None else sea
     F, H = waves.exosystem(sea.design_frequencies, sea.gains)
+    D = None
+    if sea.load == "strip" and sea.n:
+        H, D = strip_disturbance_model(sc, model, sea)
     obs = sc.sections["observer"]
     poles = observer_poles(sea.design_frequencies, obs["damping"], obs["speedup"]) if sea.n else None
-    return design_odrc(model, sc.Q, sc.R, F, H, poles)
+    return design_odrc(model, sc.Q, sc.R, F, H, poles, D)
 
 
 def initial_wave_state(sc: Scenario, sea: Sea | None = None) -> np.ndarray:
@@ -179,7 +221,7 @@ def build_plant_config(sc: Scenario, seed: int | None = None, sea: Sea | None = 
                        wave=wave, current=current, rudder_limit_rad=math.radians(r["limit_deg"]),
                        rudder_rate_rad_s=math.radians(r["rate_deg_s"]), seabed_depth_m=p["seabed_depth_m"],
                        start_depth_m=p["start_depth_m"], psi0_rad=nominal_heading_rad(sc),
-                       v0_m_s=ini["sway_m_s"], r0_rad_s=math.radians(ini["yaw_rate_deg_s"]))
+                       v0_m_s=ini["sway_m_s"], r0_rad_s=math.radians(ini["yaw_rate_deg_s"]), dof=sc.dof)
 
 
 def exosystem_state_of(plant, sea: Sea):

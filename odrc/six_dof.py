@@ -31,8 +31,10 @@ What each degree of freedom is made of (details and sources in :class:`SixDofPar
   mirror of N'v, the pitch Munk moment (A33 - A11) u w, so that term of C_A is compensated
   in the same way as in the horizontal plane (C(nu_v) nu_v with nu_v = (u, 0, w, 0, q, 0)).
   The *added mass* in heave and pitch is Lamb's (the issue's choice: the hull's geometry,
-  :mod:`odrc.hull_geometry`), not the mirror of T.  The stern planes are held at zero (no
-  Z_delta input).
+  :mod:`odrc.hull_geometry`), not the mirror of T.  The stern planes, the mirror of the
+  rudder (Z_delta = Y_delta, M_delta = -N_delta), are driven by a depth hold
+  (:func:`stern_plane_angle`, LOS depth guidance and a PD pitch loop), when the parameters
+  give a depth to hold; else they are held at zero.
 * **Surge**: M11 = m + A11 (Lamb's k1); propeller thrust minus the resistance X_u|u| u|u|
   (Hoerner's drag of a streamlined body of revolution), with the thrust from a
   feed-forward + proportional speed law (:func:`thrust_law`) that holds u0; the full
@@ -85,6 +87,12 @@ DEFAULT_BG_M = 0.02
 DEFAULT_ROLL_DAMPING_RATIO = 0.3
 #: Time constant of the speed law (s): the planar plant's speed hold (PlantConfig).
 DEFAULT_SPEED_TIME_CONSTANT_S = 2.0
+#: Depth hold by the stern planes (:func:`stern_plane_angle`): LOS look-ahead (m), pitch-loop
+#: bandwidth (rad/s) and damping ratio, plane angle limit (rad, the rudder's 35 deg).
+DEFAULT_DEPTH_LOOKAHEAD_M = 40.0
+DEFAULT_PITCH_BANDWIDTH_RAD_S = 0.3
+DEFAULT_PITCH_DAMPING_RATIO = 1.0
+DEFAULT_STERN_LIMIT_RAD = math.radians(35.0)
 #: Kinematic viscosity of sea water at 15 C (m^2/s), ITTC 2011 fresh/sea-water tables.
 NU_SEAWATER_M2_S = 1.19e-6
 #: Drag coefficient of a fin plate broadside to the flow (-): Hoerner, *Fluid-Dynamic Drag*,
@@ -159,6 +167,16 @@ class SixDofParams:
         (r_tip^4 - r_root^4) / 4 (strip integral of the plate drag, :data:`FINS`).
     sway_yaw_mass : ndarray (2, 2)
         T of eq. (6) (kg, kg m, kg m^2), the sway-yaw block of ``mass_matrix``.
+    depth_hold_m : float or None
+        z_d (m, NED depth) the stern planes hold (:func:`stern_plane_angle`); None: planes at 0.
+    depth_lookahead_m : float
+        Delta (m) of the line-of-sight depth law theta_d = atan((z - z_d) / Delta).
+    pitch_gain, pitch_rate_gain : float
+        K_theta (-) and K_q (s) of the plane law delta_s = -(K_theta (theta - theta_d) + K_q q),
+        from the pitch loop's bandwidth omega and damping ratio zeta at u0:
+        K_theta = M55 omega^2 / (-N_delta(u0)), K_q = 2 zeta omega M55 / (-N_delta(u0)).
+    stern_limit_rad : float
+        |delta_s| limit (rad).
     """
 
     mass_kg: float
@@ -184,6 +202,11 @@ class SixDofParams:
     roll_damping_ratio: float
     roll_quadratic_kg_m2: float
     sway_yaw_mass: np.ndarray = field(repr=False, default=None)
+    depth_hold_m: float | None = None
+    depth_lookahead_m: float = DEFAULT_DEPTH_LOOKAHEAD_M
+    pitch_gain: float = 0.0
+    pitch_rate_gain: float = 0.0
+    stern_limit_rad: float = DEFAULT_STERN_LIMIT_RAD
 
     def __post_init__(self) -> None:
         for nm in ("inertia_kg_m2", "lamb", "mass_matrix", "mass_matrix_inv", "coriolis_mass",
@@ -222,7 +245,12 @@ def six_dof_params(coefficients: dict[str, float] | None = None, speed_m_s: floa
                    rho_kg_m3: float = RHO_SEAWATER_KG_M3, net_buoyancy_n: float = 0.0,
                    reading: Reading = "signed",
                    roll_damping_ratio: float = DEFAULT_ROLL_DAMPING_RATIO,
-                   speed_time_constant_s: float = DEFAULT_SPEED_TIME_CONSTANT_S) -> SixDofParams:
+                   speed_time_constant_s: float = DEFAULT_SPEED_TIME_CONSTANT_S,
+                   depth_hold_m: float | None = None,
+                   depth_lookahead_m: float = DEFAULT_DEPTH_LOOKAHEAD_M,
+                   pitch_bandwidth_rad_s: float = DEFAULT_PITCH_BANDWIDTH_RAD_S,
+                   pitch_damping_ratio: float = DEFAULT_PITCH_DAMPING_RATIO,
+                   stern_limit_rad: float = DEFAULT_STERN_LIMIT_RAD) -> SixDofParams:
     """The 6-DOF parameters from the scenario-level inputs (sources in :class:`SixDofParams`).
 
     Parameters
@@ -244,11 +272,22 @@ def six_dof_params(coefficients: dict[str, float] | None = None, speed_m_s: floa
         zeta in [0, 2].
     speed_time_constant_s : float
         tau_u (s) of the thrust law, > 0.
+    depth_hold_m : float, optional
+        Depth (m) the stern planes hold (:func:`stern_plane_angle`); None (default) or u0 = 0:
+        planes held at zero.
+    depth_lookahead_m, pitch_bandwidth_rad_s, pitch_damping_ratio, stern_limit_rad : float
+        The depth hold's LOS look-ahead (m), pitch-loop bandwidth (rad/s) and damping ratio,
+        plane limit (rad); see :class:`SixDofParams`.
     """
     u0 = check_range("speed_m_s", speed_m_s, 0.0, 20.0)
     bg = check_range("bg_m", bg_m, 0.0, 1.0, low_open=True)
     zeta = check_range("roll_damping_ratio", roll_damping_ratio, 0.0, 2.0)
     tau_u = check_range("speed_time_constant_s", speed_time_constant_s, 0.0, 1e3, low_open=True)
+    z_d = None if depth_hold_m is None else check_range("depth_hold_m", depth_hold_m, 0.0, 1e4)
+    lookahead = check_range("depth_lookahead_m", depth_lookahead_m, 0.0, 1e4, low_open=True)
+    w_pitch = check_range("pitch_bandwidth_rad_s", pitch_bandwidth_rad_s, 0.0, 10.0, low_open=True)
+    z_pitch = check_range("pitch_damping_ratio", pitch_damping_ratio, 0.0, 5.0)
+    ds_lim = check_range("stern_limit_rad", stern_limit_rad, 0.0, math.pi / 2, low_open=True, high_open=True)
     m = check_range("mass_kg", mass_kg, 0.0, None, low_open=True)
     L = check_range("length_m", length_m, 0.0, None, low_open=True)
     rho = check_range("rho_kg_m3", rho_kg_m3, 0.0, None, low_open=True)
@@ -280,6 +319,10 @@ def six_dof_params(coefficients: dict[str, float] | None = None, speed_m_s: floa
     omega_roll = math.sqrt(B * bg / M[3, 3])
     k_p = -2.0 * zeta * omega_roll * M[3, 3]
     n_fin, chord, r_root, r_tip = FINS
+    # depth hold: the stern planes' pitch moment per rad at u0 is -N_delta(u0) (the mirror of the rudder)
+    plane_moment = -unit.B1[1] * u0 * u0
+    k_th = M[4, 4] * w_pitch**2 / plane_moment if u0 > 0 else 0.0
+    k_q = 2.0 * z_pitch * w_pitch * M[4, 4] / plane_moment if u0 > 0 else 0.0
     k_pp = -0.5 * rho * FIN_PLATE_DRAG_COEFFICIENT * chord * n_fin * (r_tip**4 - r_root**4) / 4.0
     return SixDofParams(
         mass_kg=m, inertia_kg_m2=np.array([ix, iy, iz]), weight_n=W, buoyancy_n=B, bg_m=bg,
@@ -288,7 +331,8 @@ def six_dof_params(coefficients: dict[str, float] | None = None, speed_m_s: floa
         a1_per_speed=unit.A1, b1_per_speed2=unit.B1, quadratic=unit.N, reading=reading,
         x_uu_kg_m=x_uu, thrust_feedforward_n=-x_uu * u0 * abs(u0), speed_gain_n_s_m=kp_u,
         speed_time_constant_s=tau_u, roll_damping_n_m_s=k_p, roll_damping_ratio=zeta,
-        roll_quadratic_kg_m2=k_pp, sway_yaw_mass=T)
+        roll_quadratic_kg_m2=k_pp, sway_yaw_mass=T, depth_hold_m=z_d if u0 > 0 else None,
+        depth_lookahead_m=lookahead, pitch_gain=k_th, pitch_rate_gain=k_q, stern_limit_rad=ds_lim)
 
 
 # -- the terms of (1) -------------------------------------------------------------------------
@@ -399,11 +443,34 @@ def thrust_law(params: SixDofParams, u: float, u_ref: float | None = None) -> fl
     return -params.x_uu_kg_m * u_ref * abs(u_ref) + params.speed_gain_n_s_m * (u_ref - u)
 
 
-def control_forces(params: SixDofParams, nu: np.ndarray, rudder_rad: float) -> np.ndarray:
-    """tau of (1) from the actuators: thrust (surge) and rudder, B1(u) delta in (Y, N)."""
+def stern_plane_angle(params: SixDofParams, eta: np.ndarray, nu: np.ndarray) -> float:
+    """delta_s (rad) of the depth hold, the plant's depth autopilot (as :func:`thrust_law` is
+    its speed controller): line-of-sight depth guidance and a PD pitch loop,
+
+        theta_d = atan((z - z_d) / Delta),   delta_s = sat(-(K_theta (theta - theta_d) + K_q q))
+
+    (Fossen 2021, ch. 12 (vertical LOS guidance) and ch. 15 (PID pitch and depth autopilot);
+    gains in :class:`SixDofParams`).  Too deep (z > z_d) asks for nose up (theta_d > 0).
+    The planes' force is the axisymmetric mirror of the rudder's: (Z, M) = u^2 (Y_delta,
+    -N_delta) delta_s / 1 (m/s)^2 (:func:`control_forces`).  0 without a depth to hold.
+    """
+    if params.depth_hold_m is None:
+        return 0.0
+    theta_d = math.atan((float(eta[2]) - params.depth_hold_m) / params.depth_lookahead_m)
+    ds = -(params.pitch_gain * (float(eta[4]) - theta_d) + params.pitch_rate_gain * float(nu[4]))
+    lim = params.stern_limit_rad
+    return min(lim, max(-lim, ds))
+
+
+def control_forces(params: SixDofParams, nu: np.ndarray, rudder_rad: float,
+                   eta: np.ndarray | None = None) -> np.ndarray:
+    """tau of (1) from the actuators: thrust (surge), rudder B1(u) delta in (Y, N) and, with
+    ``eta`` and a depth hold, the stern planes u^2 (Y_delta, -N_delta) delta_s in (Z, M)."""
     u = float(nu[0])
     b = params.b1_per_speed2 * (u * u) * rudder_rad
-    return np.array([thrust_law(params, u), b[0], 0.0, 0.0, 0.0, b[1]])
+    ds = 0.0 if eta is None else stern_plane_angle(params, eta, nu)
+    sz, sm = params.b1_per_speed2 * (u * u) * ds
+    return np.array([thrust_law(params, u), b[0], sz, 0.0, -sm, b[1]])
 
 
 def rotation_matrix(phi: float, theta: float, psi: float) -> np.ndarray:
@@ -443,7 +510,7 @@ def body_accelerations(params: SixDofParams, eta: np.ndarray, nu: np.ndarray, ru
                        tau_external: np.ndarray | None = None) -> np.ndarray:
     """nu' = M^-1 (tau + tau_ext - C(nu) nu - D(nu) nu - g(eta)), (6,), eq. (1)."""
     nu = np.asarray(nu, dtype=float)
-    rhs = (control_forces(params, nu, rudder_rad) - _coriolis_force(params, nu)
+    rhs = (control_forces(params, nu, rudder_rad, eta) - _coriolis_force(params, nu)
            - damping_forces(params, nu) - restoring_forces(params, eta))
     if tau_external is not None:
         rhs = rhs + np.asarray(tau_external, dtype=float)
@@ -540,8 +607,9 @@ def straight_run_eigenvalues(params: SixDofParams) -> np.ndarray:
  XUU, THRUST_FF, KU, U0_6,              # surge resistance and thrust law
  KP_ROLL, KPP_ROLL,                     # roll damping
  IZ_IY,                                 # Iz - Iy (kg m^2), the roll row of C_RB
- WMB, BBG) = range(42)                  # W - B (N), B BG (N m)
-N_SCALAR = BBG + 1
+ WMB, BBG,                              # W - B (N), B BG (N m)
+ DS_ON, ZD, LOS, KTH, KQ, DS_LIM) = range(48)  # depth hold: 1.0 on, z_d, Delta, K_theta, K_q, limit
+N_SCALAR = DS_LIM + 1
 
 
 def scalar_parameters(params: SixDofParams) -> np.ndarray:
@@ -564,6 +632,9 @@ def scalar_parameters(params: SixDofParams) -> np.ndarray:
     c[KP_ROLL], c[KPP_ROLL] = params.roll_damping_n_m_s, params.roll_quadratic_kg_m2
     c[IZ_IY] = params.inertia_kg_m2[2] - params.inertia_kg_m2[1]
     c[WMB], c[BBG] = params.weight_n - params.buoyancy_n, params.restoring_moment_n_m
+    if params.depth_hold_m is not None:
+        c[DS_ON], c[ZD], c[LOS] = 1.0, params.depth_hold_m, params.depth_lookahead_m
+        c[KTH], c[KQ], c[DS_LIM] = params.pitch_gain, params.pitch_rate_gain, params.stern_limit_rad
     return c
 
 
@@ -583,13 +654,14 @@ def _plane_forces(c, u: float, a: float, b: float) -> tuple[float, float]:
 def scalar_accelerations(c, u: float, v: float, w: float, p: float, q: float, r: float,
                          sth: float, cth_sph: float, cth_cph: float, delta: float,
                          fx: float = 0.0, fy: float = 0.0, fz: float = 0.0,
-                         mx: float = 0.0, my: float = 0.0, mz: float = 0.0):
+                         mx: float = 0.0, my: float = 0.0, mz: float = 0.0, depth: float = 0.0):
     """nu' = (u', v', w', p', q', r') of (1), FRD, with float arithmetic only (numba-ready).
 
     ``c`` is :func:`scalar_parameters`; (sth, cth_sph, cth_cph) = (sin theta, cos theta sin
     phi, cos theta cos phi) is minus, plus, plus the third row of R_b^n (FRD to NED), i.e. the
     third row (R[6], R[7], R[8]) of MuJoCo's FLU-to-NWU ``xmat`` as it is (no angles, no
-    singularity); (fx, ..., mz) the external force of (1) (N, N m, FRD).
+    singularity); (fx, ..., mz) the external force of (1) (N, N m, FRD); ``depth`` the CG's
+    depth z (m, NED), read by the depth hold only (:func:`stern_plane_angle`, theta = asin(sth)).
     The Coriolis force is written out: with p1 = (S11 u, S22 v + S26 r, S33 w + S35 q) and
     p2 = (S44 p, S35 w + S55 q, S26 v + S66 r), C(nu) nu = [omega x p1, v x p1 + omega x p2]
     (the cross products of :func:`coriolis_matrix`); the compensation of the terms Table 2
@@ -621,9 +693,18 @@ def scalar_accelerations(c, u: float, v: float, w: float, p: float, q: float, r:
     uu = u * u
     X = thrust + c[XUU] * u * abs(u) - cx - wmb * sth + fx
     Y = c[B1U] * uu * delta + yh - cy + wmb * cth_sph + fy
-    Z = zh - cz + wmb * cth_cph + fz
+    sz = sm = 0.0
+    if c[DS_ON] != 0.0:     # depth hold by the stern planes (stern_plane_angle)
+        sth_c = 1.0 if sth > 1.0 else (-1.0 if sth < -1.0 else sth)
+        theta_d = math.atan((depth - c[ZD]) / c[LOS])
+        ds = -(c[KTH] * (math.asin(sth_c) - theta_d) + c[KQ] * q)
+        lim = c[DS_LIM]
+        ds = lim if ds > lim else (-lim if ds < -lim else ds)
+        sz = c[B1U] * uu * ds
+        sm = -c[B2U] * uu * ds
+    Z = zh - cz + wmb * cth_cph + fz + sz
     K = c[KP_ROLL] * p + c[KPP_ROLL] * p * abs(p) - ck - bbg * cth_sph + mx
-    Mp = mh - cm - bbg * sth + my
+    Mp = mh - cm - bbg * sth + my + sm
     N = c[B2U] * uu * delta + nh - cn + mz
     return (c[IM_U] * X,
             c[IT11] * Y + c[IT12] * N,

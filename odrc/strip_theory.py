@@ -285,3 +285,51 @@ def rotation_ned(psi: float, theta: float = 0.0, phi: float = 0.0) -> tuple[floa
     return (cps * cth, -sps * cph + cps * sth * sph, sps * sph + cps * cph * sth,
             sps * cth, cps * cph + sph * sth * sps, -cps * sph + sth * sps * cph,
             -sth, cth * sph, cth * cph)
+
+
+def nominal_load_gains(sb, heading_rad: float, speed_m_s: float, depth_m: float, o: int = 0):
+    """Sway force and yaw moment of each component on a straight, level run, per unit phase.
+
+    On the nominal run -- heading psi, surge u0 through still water, level hull, rates zero,
+    the CG at depth z -- :func:`wave_loads` is linear in each component, so component i
+    contributes
+
+        Y_i = Yc_i cos(theta_i) + Ys_i sin(theta_i),   N_i = Nc_i cos(theta_i) + Ns_i sin(theta_i)
+
+    with theta_i = eps_i + omega_i t - k_i S the phase at the CG (the plant's
+    ``wave_phases``).  The four gains are read off :func:`wave_loads` itself with the
+    component alone at theta = 0 (cos) and theta = pi / 2 (sin): the load is computed in one
+    place, and the design's disturbance model (``odrc.design``, E of the exosystem) is the
+    plant's strip theory linearised about the nominal pose and speed.
+
+    Parameters
+    ----------
+    sb : float sequence
+        A strip block of :func:`strip_parameters` from index ``o`` on.
+    heading_rad : float
+        Nominal heading psi (rad, NED).
+    speed_m_s : float
+        Nominal surge speed u0 (m/s) relative to the water.
+    depth_m : float
+        Depth of the CG (m, down).
+
+    Returns
+    -------
+    Yc, Ys, Nc, Ns : ndarray (N,)
+        N and N m per component, with the block's amplitudes.
+    """
+    sb = np.asarray(sb, dtype=float)
+    ns, nc = int(sb[o + NS]), int(sb[o + NC])
+    ws = o + HEADER + STRIP_COLUMNS * ns
+    one = np.array(sb[o:ws + WAVE_COLUMNS])      # header and strips, room for one component
+    one[NC] = 1.0
+    R = rotation_ned(heading_rad)
+    proj = speed_m_s * (math.cos(heading_rad) * sb[o + COS_CHI] + math.sin(heading_rad) * sb[o + SIN_CHI])
+    out = np.zeros((4, nc))
+    for i in range(nc):
+        one[ws - o:] = sb[ws + WAVE_COLUMNS * i:ws + WAVE_COLUMNS * (i + 1)]
+        for col, phase in ((0, 0.0), (1, 0.5 * math.pi)):
+            one[ws - o + 3] = phase                # eps: theta = eps at t = 0, S = 0
+            _, Y, _, _, _, N = wave_loads(one, 0, 0.0, 0.0, R, depth_m, proj, 0.0, 0.0, 0.0)
+            out[col, i], out[2 + col, i] = Y, N
+    return out[0], out[1], out[2], out[3]

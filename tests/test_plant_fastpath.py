@@ -63,6 +63,16 @@ def scenario(name, kind, integrator="rk4"):
                           amplitudes_m=(1.0, 0.6), load="strip")
         cur = CurrentConfig(0.4, 1.0, speed_std_m_s=0.1, direction_std_rad=0.3, time_constant_s=20.0, seed=7)
         return PlantConfig(mdl, wave=wave, current=cur, **base), zigzag(big, sign)
+    if kind == "dof6_zigzag":
+        return PlantConfig(mdl, dof=6, **base), zigzag(big, sign)
+    if kind == "dof6_strip":
+        wave = WaveConfig(FREQS, (0.0, 0.0), (0.3, 1.2), direction_rad=math.radians(70), encounter="follow",
+                          amplitudes_m=(1.5, 1.0), load="strip")
+        cur = CurrentConfig(0.4, 1.0, speed_std_m_s=0.1, direction_std_rad=0.3, time_constant_s=20.0, seed=7)
+        return PlantConfig(mdl, dof=6, wave=wave, current=cur, **base), zigzag(big, sign)
+    if kind == "dof6_disturbance":
+        wave = WaveConfig(FREQS, gains(name), (0.3, 1.2), direction_rad=math.radians(40), encounter="follow")
+        return PlantConfig(mdl, dof=6, wave=wave, **base), lambda m: -2 * DEG
     if kind == "waves_fixed":
         wave = WaveConfig(FREQS, gains(name), (0.3, 1.2), direction_rad=math.pi, encounter="fixed")
         return PlantConfig(mdl, wave=wave, **base), lambda m: 0.0
@@ -152,7 +162,10 @@ def test_auto_falls_back_to_python_with_one_warning_line(monkeypatch, tmp_path):
 
 CASES = [(name, kind) for name in MODELS for kind in ("rudder_step", "zigzag", "waves_follow_current")
          if not (kind == "zigzag" and name.endswith("squares"))] + [("coef-signed", "waves_fixed"),
-                                                                    ("coef-signed", "waves_strip")]
+                                                                    ("coef-signed", "waves_strip"),
+                                                                    ("coef-signed", "dof6_zigzag"),
+                                                                    ("coef-signed", "dof6_strip"),
+                                                                    ("coef-squares", "dof6_disturbance")]
 
 
 @pytest.mark.parametrize("name, kind", CASES, ids=[f"{n}-{k}" for n, k in CASES])
@@ -176,18 +189,24 @@ def test_compiled_equals_python_on_the_seabed():
     compare(cfg, lambda: (lambda m: 5 * DEG), 20.0)
 
 
-def test_one_evaluation_equals_python_at_random_states():
+@pytest.mark.parametrize("kind", ["waves_follow_current", "dof6_strip"])
+def test_one_evaluation_equals_python_at_random_states(kind):
     """Both callbacks on the same data and the same random state, stage by stage:
-    qfrc_applied, qacc_des, the servo's ctrl and every state entry."""
+    qfrc_applied, qacc_des, the servo's ctrl and every state entry (dof 6: at random
+    attitudes and depths too)."""
     rng = np.random.default_rng(1)
     name = "coef-signed"
-    cfg, _ = scenario(name, "waves_follow_current")
+    cfg, _ = scenario(name, kind)
     with Plant(cfg) as plant:
         hy, m, d = plant._hydro, plant.model, plant.data
         assert hy.compiled_active and mujoco.get_mjcb_control() is hy._cfunc.ctypes
         for _ in range(30):
             plant.step(rng.uniform(-0.3, 0.3), int(rng.integers(1, 40)))
             d.qvel[:6] += rng.normal(0.0, [0.3, 0.3, 0.05, 0.02, 0.02, 0.1])
+            if cfg.dof == 6:
+                quat = d.qpos[3:7] + rng.normal(0.0, 0.2, 4)
+                d.qpos[3:7] = quat / np.linalg.norm(quat)
+                d.qpos[2] = -rng.uniform(0.5, 19.5)
             saved = hy._buf.copy()
             hy.set_currents(rng.normal(0.0, 0.5, 6).tolist())
             for stage in (None, 0, 1, 2, 3):

@@ -240,7 +240,8 @@ class OdrcController(HeadingFeedback):
     Attributes
     ----------
     w_hat : (2N,) the wave state used by the last update
-    d_hat : float, the last reconstructed d (observer mode; nan before the second update)
+    d_hat : float (or p values for a design with a disturbance vector, ``design.D``), the last
+        reconstructed d (observer mode; nan before the second update)
     x : (4,) the state used by the last update
     plan_stats : ReplanStats
     last_plan : CompensationResult or None
@@ -290,7 +291,7 @@ class OdrcController(HeadingFeedback):
         self.nw = design.F.shape[0]
         self.Kw = as_gain_row("design.Kw", design.Kw, self.nw)
         self._BtR = np.linalg.solve(design.R, design.model.B.reshape(1, -1))[0]  # R^-1 B^T
-        self._residual = ResidualDisturbance(design.model)
+        self._residual = ResidualDisturbance(design.model, design.D)
         self._observer = WaveObserver(design.F, design.H, design.L, self.dt)
         self.reset()
 

@@ -25,6 +25,10 @@ Callback = Literal["auto", "python", "compiled"]
 CALLBACKS: tuple[str, ...] = ("auto", "python", "compiled")
 Load = Literal["disturbance", "strip"]
 LOADS: tuple[str, ...] = ("disturbance", "strip")
+DOFS: tuple[int, ...] = (3, 6)
+#: the planar plant's (dof 3) prescribed heave, roll and pitch: field -> default
+PLANAR_DEFAULTS = {"roll_period_s": 6.0, "pitch_period_s": 8.0, "roll_pitch_damping_ratio": 0.7,
+                   "heave_time_constant_s": 3.0}
 
 
 def _float_tuple(name: str, values, low=None, high=None, low_open=False) -> tuple[float, ...]:
@@ -166,13 +170,27 @@ class PlantConfig:
         Initial NED heading (rad), sway relative to the water (m/s, + starboard) and yaw rate
         (rad/s, + starboard).
     speed_time_constant_s : float
-        Time constant of the first-order surge speed hold (thrust minus drag) (s).
-    roll_period_s, pitch_period_s : float
-        Natural periods of the roll and pitch restoring (s); equivalent BG = (2 pi / T)^2 I / W.
-    roll_pitch_damping_ratio : float
-        Damping ratio of roll and pitch, (0, 2].
-    heave_time_constant_s : float
-        Time constant of the linear heave damping (s).
+        Time constant of the surge speed hold (s): dof 3, the first-order hold; dof 6, the
+        thrust law's (:func:`odrc.six_dof.thrust_law`).
+    dof : {3, 6}
+        3 (default): the planar plant, sway and yaw from the model (6)-(7), surge held at u0,
+        heave, roll and pitch prescribed by the four planar-only fields below.  6: the
+        six-degree-of-freedom hull of :mod:`odrc.six_dof` (thrust law holding u0, Table 2 at
+        the actual speed, heave-pitch mirror, Lamb's added mass, restoring from the weight and
+        the buoyancy at the MJCF site "buoyancy", BG above the CG); needs the coefficient
+        model; ``speed_m_s`` may then differ from the model's (0: the hull at rest).  The
+        planar-only fields must be left unset (None) with dof 6.
+    depth_hold : bool
+        dof 6: the stern planes hold ``start_depth_m`` (:func:`odrc.six_dof.stern_plane_angle`,
+        the plant's depth autopilot, as the thrust law is its speed controller; no authority
+        at rest); False: planes at zero, the hull drifts in depth and pitch in a seaway.
+    roll_period_s, pitch_period_s : float or None
+        dof 3 only (default 6 s, 8 s): natural periods of the prescribed roll and pitch
+        restoring (s); equivalent BG = (2 pi / T)^2 I / W.
+    roll_pitch_damping_ratio : float or None
+        dof 3 only (default 0.7): damping ratio of roll and pitch, (0, 2].
+    heave_time_constant_s : float or None
+        dof 3 only (default 3 s): time constant of the linear heave damping (s).
     net_buoyancy_n : float
         Buoyancy minus weight (N); 0 = neutrally buoyant, < 0 sinks.
     callback : {"auto", "python", "compiled"}
@@ -197,19 +215,30 @@ class PlantConfig:
     v0_m_s: float = 0.0
     r0_rad_s: float = 0.0
     speed_time_constant_s: float = 2.0
-    roll_period_s: float = 6.0
-    pitch_period_s: float = 8.0
-    roll_pitch_damping_ratio: float = 0.7
-    heave_time_constant_s: float = 3.0
+    roll_period_s: float | None = None
+    pitch_period_s: float | None = None
+    roll_pitch_damping_ratio: float | None = None
+    heave_time_constant_s: float | None = None
     net_buoyancy_n: float = 0.0
     callback: Callback = "auto"
+    dof: int = 3
+    depth_hold: bool = True
 
     def __post_init__(self) -> None:
         if not isinstance(self.model, SwayYawModel):
             raise ConfigError(f"model = {type(self.model).__name__}: expected an odrc.model.SwayYawModel")
+        if isinstance(self.dof, bool) or self.dof not in DOFS:
+            raise ConfigError(f"dof = {self.dof!r}: expected one of {', '.join(map(str, DOFS))}")
+        six = self.dof == 6
+        object.__setattr__(self, "dof", int(self.dof))
+        if not isinstance(self.depth_hold, (bool, np.bool_)):
+            raise ConfigError(f"depth_hold = {self.depth_hold!r}: expected true or false")
         speed = self.model.speed_m_s if self.speed_m_s is None else self.speed_m_s
-        speed = check_range("speed_m_s", speed, 0.0, 20.0, low_open=True)
-        if abs(speed - self.model.speed_m_s) > 1e-9:
+        speed = check_range("speed_m_s", speed, 0.0, 20.0, low_open=not six)
+        if six and self.model.T is None:
+            raise ConfigError(f"dof = 6: needs a model with its mass matrix T (the coefficient model), "
+                              f"not {self.model.name!r}")
+        if not six and abs(speed - self.model.speed_m_s) > 1e-9:
             raise ConfigError(f"speed_m_s = {self.speed_m_s!r}: expected the model's speed "
                               f"{self.model.speed_m_s:g} (its matrices are linearised there)")
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
@@ -229,10 +258,17 @@ class PlantConfig:
         set_("psi0_rad", check_range("psi0_rad", self.psi0_rad, -100.0, 100.0))
         set_("v0_m_s", check_range("v0_m_s", self.v0_m_s, -10.0, 10.0))
         set_("r0_rad_s", check_range("r0_rad_s", self.r0_rad_s, -5.0, 5.0))
-        for k in ("speed_time_constant_s", "roll_period_s", "pitch_period_s", "heave_time_constant_s"):
-            set_(k, check_range(k, getattr(self, k), 0.0, 1e4, low_open=True))
-        set_("roll_pitch_damping_ratio", check_range("roll_pitch_damping_ratio", self.roll_pitch_damping_ratio,
-                                                     0.0, 2.0, low_open=True))
+        set_("speed_time_constant_s", check_range("speed_time_constant_s", self.speed_time_constant_s,
+                                                  0.0, 1e4, low_open=True))
+        for k, default in PLANAR_DEFAULTS.items():
+            value = getattr(self, k)
+            if six:
+                if value is not None:
+                    raise ConfigError(f"{k} = {value!r}: not used with dof = 6 (roll and pitch restoring come "
+                                      "from BG in mjcf/auv.xml, heave from the hull's hydrodynamics); leave it unset")
+                continue
+            high = 2.0 if k == "roll_pitch_damping_ratio" else 1e4
+            set_(k, check_range(k, default if value is None else value, 0.0, high, low_open=True))
         set_("net_buoyancy_n", check_range("net_buoyancy_n", self.net_buoyancy_n, -1e6, 1e6))
         if self.wave.load == "strip" and self.model.T is None:
             raise ConfigError(f"wave.load = 'strip': needs a model with its mass matrix T (the coefficient "

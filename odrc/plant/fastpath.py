@@ -35,7 +35,7 @@ from typing import Callable
 import mujoco
 import numpy as np
 
-from .. import strip_theory
+from .. import six_dof, strip_theory
 from ..errors import OdrcError
 from . import kernel
 from .hydro import Hydrodynamics
@@ -92,7 +92,7 @@ def _libmujoco() -> ctypes.CDLL:
 
 
 #: modules whose scalar functions the kernel calls: compiled with it (:func:`jit_kernel`)
-KERNEL_MODULES = (kernel, strip_theory)
+KERNEL_MODULES = (kernel, strip_theory, six_dof)
 
 
 def _jit_module(module, ns: dict, njit) -> None:
@@ -105,7 +105,8 @@ def _jit_module(module, ns: dict, njit) -> None:
 
 def jit_kernel() -> dict:
     """The kernel's namespace with every function of :mod:`odrc.plant.kernel` ``numba.njit``-ed,
-    and the functions it calls from :mod:`odrc.strip_theory` (:data:`KERNEL_MODULES`).
+    and the functions it calls from :mod:`odrc.strip_theory` and :mod:`odrc.six_dof`
+    (:data:`KERNEL_MODULES`).
 
     Each function is rebuilt from its own code over one copy of its module's globals, in
     which the names of the other functions of the kernel's modules are their compiled

@@ -48,6 +48,13 @@ are T^-1 applied to all the forces of (3).  So :func:`evaluate`
    the term of the current turning in the body frame, d/dt (R^T v_c) = -omega x R^T v_c +
    R^T v_c'; the angular DOFs are body-frame rates, whose derivative is prescribed directly.
 
+Six degrees of freedom (``PlantConfig.dof = 6``, ``pa[DOF6] = 1``): step 2 is instead
+:func:`odrc.six_dof.scalar_accelerations` (eq. (1) of :mod:`odrc.six_dof`: thrust law,
+Table 2 at the actual speed, its heave-pitch mirror, Lamb's added mass, restoring from the
+weight and the buoyancy BG above the CG, read from the MJCF site "buoyancy", the stern
+planes' depth hold) with the wave load on all six degrees of freedom (:func:`six_dof_qacc`);
+step 3 is the same.
+
 The callback applies it as a force (:mod:`odrc.plant.hydro`).  Because the relative-velocity
 equation with the full mass matrix is exact for a neutrally buoyant body in an accelerating
 uniform current (Froude-Krylov plus added-mass force = (m + M_A) v_c'), the v_c' term is
@@ -66,7 +73,9 @@ import mujoco
 import numpy as np
 
 from ..hull_geometry import neutral_spheroid
-from ..model import coefficient_matrices
+from ..errors import ConfigError
+from ..model import coefficient_matrices, default_yaw_inertia
+from ..six_dof import N_SCALAR, SixDofParams, scalar_accelerations, scalar_parameters, six_dof_params
 from ..strip_theory import strip_parameters, wave_loads
 from ..wave_kinematics import wave_number
 from .config import PlantConfig
@@ -84,8 +93,9 @@ from .config import PlantConfig
  H, NSTAGES, NWAVES,            # timestep (s), stages per step, N
  IQ, IA, RATE,                  # rudder qpos index, servo actuator index, its rate limit (rad/s)
  LOAD, STRIP_AT,                # 1.0: load mode "strip"; offset of the strip block in pa
- TI11, TI12, TI21, TI22) = range(40)   # T^-1 of (6), row-major, for the strip load [Y, N]
-STAGE_A = TI22 + 1             # 4 x 4, row i = the tableau weights a_i,j of stage i
+ TI11, TI12, TI21, TI22,        # T^-1 of (6), row-major, for the strip load [Y, N]
+ DOF6, SIX_AT) = range(42)      # 1.0: six degrees of freedom; offset of odrc.six_dof's scalars in pa
+STAGE_A = SIX_AT + 1            # 4 x 4, row i = the tableau weights a_i,j of stage i
 STAGE_B = STAGE_A + 16          # 4, the weights b_j of the step
 STAGE_C = STAGE_B + 4           # 4, stage i is evaluated at t_k + c_i h
 WAVES = STAGE_C + 4             # N rows of 4: gain, eps, omega, kappa; then the strip block
@@ -112,6 +122,47 @@ TABLEAU = {
 }
 
 
+def buoyancy_offset_m(model: mujoco.MjModel) -> float:
+    """BG (m): height of the MJCF site "buoyancy" (the centre of buoyancy, in the hull body)
+    above the hull's centre of mass, body z (FLU up).  mjcf/auv.xml sets it, the one place."""
+    hull = model.body("hull").id
+    site = model.site("buoyancy")
+    pos = np.asarray(site.pos, dtype=float) - model.body_ipos[hull]
+    if int(site.bodyid[0]) != hull or abs(pos[0]) > 1e-12 or abs(pos[1]) > 1e-12 or not pos[2] > 0.0:
+        raise ConfigError(f"mjcf site 'buoyancy' = {pos.tolist()} in body {int(site.bodyid[0])}: expected a point "
+                          f"(0, 0, BG > 0) above the COM of the hull body ({hull})")
+    return float(pos[2])
+
+
+def six_dof_hull(config: PlantConfig, model: mujoco.MjModel) -> SixDofParams:
+    """The 6-DOF parameters of the hull (:func:`odrc.six_dof.six_dof_params`) for ``config`` on
+    ``model``: mass, roll inertia and BG from the MJCF, pitch and yaw inertia
+    :func:`odrc.model.default_yaw_inertia` (the exact value the model's T holds; the MJCF
+    states it rounded to 0.1 kg m^2), u0, reading, net buoyancy and tau_u from the config;
+    with ``depth_hold`` the stern planes hold ``start_depth_m``.  Raises :class:`ConfigError` unless its sway-yaw block is the config's model
+    (Table 2 with the MJCF's yaw inertia and nonlinear scale 1), so that at u = u0 the
+    horizontal plane is that model."""
+    hull = model.body("hull").id
+    sm = config.model
+    iz = default_yaw_inertia(float(model.body_mass[hull]))
+    six = six_dof_params(speed_m_s=config.speed_m_s, bg_m=buoyancy_offset_m(model),
+                         mass_kg=float(model.body_mass[hull]),
+                         inertia_kg_m2=(float(model.body_inertia[hull][0]),) + (iz, iz),
+                         reading=sm.reading, net_buoyancy_n=config.net_buoyancy_n,
+                         speed_time_constant_s=config.speed_time_constant_s,
+                         depth_hold_m=config.start_depth_m if config.depth_hold else None)
+    T = six.sway_yaw_mass
+    u = sm.speed_m_s
+    same = (np.allclose(T, sm.T, rtol=1e-12, atol=0.0)
+            and np.allclose(np.linalg.solve(T, u * six.a1_per_speed), sm.A[:2, :2], rtol=1e-9, atol=1e-12)
+            and np.allclose(np.linalg.solve(T, u * u * six.b1_per_speed2), sm.B[:2], rtol=1e-9, atol=1e-12)
+            and np.allclose(np.linalg.solve(T, six.quadratic), sm.G[:2], rtol=1e-9, atol=1e-12))
+    if not same:
+        raise ConfigError(f"dof = 6: model {sm.name!r} is not Table 2's coefficient model with the MJCF hull's mass "
+                          "and inertia and nonlinear scale 1 (the 6-DOF hull rebuilds it at the actual speed)")
+    return six
+
+
 def parameters(config: PlantConfig, model: mujoco.MjModel) -> np.ndarray:
     """The parameter vector of ``config`` on ``model`` (the layout above; the one derivation).
 
@@ -120,12 +171,15 @@ def parameters(config: PlantConfig, model: mujoco.MjModel) -> np.ndarray:
     (:func:`odrc.wave_kinematics.wave_number`), and omega_i the wave frequency for "follow";
     kappa_i = 0 and omega_i = omega_e,i otherwise.  Load mode "strip": the strip block of
     :func:`odrc.strip_theory.strip_parameters` for the hull's spheroid
-    (:func:`odrc.hull_geometry.neutral_spheroid`), the CG on its axis (z_axis = 0).
+    (:func:`odrc.hull_geometry.neutral_spheroid`), its axis through the CG (z_axis = 0) for
+    dof 3 and BG above the CG (z_axis = -BG, FRD) for dof 6.  dof 6: then
+    :func:`odrc.six_dof.scalar_parameters` of :func:`six_dof_hull` at ``pa[SIX_AT]``.
     """
     if (model.nv, model.nq, model.nu, model.na) != (7, 8, 1, 1):
         raise ValueError(f"model: expected nv, nq, nu, na = 7, 8, 1, 1 (free hull, rudder hinge and servo), "
                          f"got {model.nv}, {model.nq}, {model.nu}, {model.na}")
     sm, wv = config.model, config.wave
+    six = config.dof == 6
     n = wv.n
     pa = np.zeros(WAVES + 4 * n)
     pa[A11:A22 + 1] = np.asarray(sm.A[:2, :2], dtype=float).ravel()
@@ -135,13 +189,14 @@ def parameters(config: PlantConfig, model: mujoco.MjModel) -> np.ndarray:
     pa[G20:G23 + 1] = sm.G[1]
     pa[SIGNED] = 1.0 if sm.reading == "signed" else 0.0
     pa[U0], pa[KU] = config.speed_m_s, 1.0 / config.speed_time_constant_s
-    pa[KW] = 1.0 / config.heave_time_constant_s
-    # heave mass incl. added mass: body of revolution, heave = sway, m - 1/2 rho L^3 Y'vdot
-    pa[FZ] = config.net_buoyancy_n / coefficient_matrices(config.speed_m_s).T[0, 0]
-    wr, wp = 2 * math.pi / config.roll_period_s, 2 * math.pi / config.pitch_period_s
-    zeta = config.roll_pitch_damping_ratio
-    pa[KR], pa[CR] = wr * wr, 2 * zeta * wr
-    pa[KP], pa[CP] = wp * wp, 2 * zeta * wp
+    if not six:     # the planar plant's prescribed heave, roll and pitch
+        pa[KW] = 1.0 / config.heave_time_constant_s
+        # heave mass incl. added mass: body of revolution, heave = sway, m - 1/2 rho L^3 Y'vdot
+        pa[FZ] = config.net_buoyancy_n / coefficient_matrices(config.speed_m_s).T[0, 0]
+        wr, wp = 2 * math.pi / config.roll_period_s, 2 * math.pi / config.pitch_period_s
+        zeta = config.roll_pitch_damping_ratio
+        pa[KR], pa[CR] = wr * wr, 2 * zeta * wr
+        pa[KP], pa[CP] = wp * wp, 2 * zeta * wp
     pa[COS_CHI], pa[SIN_CHI] = math.cos(wv.direction_rad), math.sin(wv.direction_rad)
     follow = wv.encounter == "follow"
     pa[FOLLOW] = 1.0 if follow else 0.0
@@ -157,13 +212,18 @@ def parameters(config: PlantConfig, model: mujoco.MjModel) -> np.ndarray:
     omega = w if follow else config.encounter_frequencies()
     kappa = wave_number(w, config.seabed_depth_m) if follow else np.zeros(n)
     pa[WAVES:] = np.column_stack([wv.gains, wv.phases_rad, omega, kappa]).ravel()
-    if wv.load != "strip":
-        return pa
-    pa[LOAD], pa[STRIP_AT] = 1.0, pa.size
-    pa[TI11:TI22 + 1] = np.linalg.inv(sm.T).ravel()
-    block = strip_parameters(neutral_spheroid(), wv.amplitudes_m, w, wv.phases_rad, wv.direction_rad,
-                             config.seabed_depth_m, n_strips=wv.strips)
-    return np.concatenate([pa, block])
+    hull = six_dof_hull(config, model) if six else None
+    blocks = [pa]
+    if wv.load == "strip":
+        pa[LOAD], pa[STRIP_AT] = 1.0, pa.size
+        pa[TI11:TI22 + 1] = np.linalg.inv(sm.T).ravel()
+        blocks.append(strip_parameters(neutral_spheroid(), wv.amplitudes_m, w, wv.phases_rad, wv.direction_rad,
+                                       config.seabed_depth_m, n_strips=wv.strips,
+                                       z_axis_m=-hull.bg_m if six else 0.0))
+    if six:
+        pa[DOF6], pa[SIX_AT] = 1.0, sum(blk.size for blk in blocks)
+        blocks.append(scalar_parameters(hull))
+    return pa if len(blocks) == 1 else np.concatenate(blocks)
 
 
 def wrap_angle(a: float) -> float:
@@ -313,11 +373,11 @@ def sway_yaw_acceleration(pa, v: float, r: float, delta: float, d: float) -> tup
 
 def strip_load(pa, st, stage: int, t: float, proj: float, R: Sequence[float], vel, qpos):
     """Load mode "strip": :func:`odrc.strip_theory.wave_loads` at the live pose, stored in
-    ``st[LOAD_X:LOAD_N + 1]``; returns (wave_d, Y, N) with wave_d = Y, the sway force (N).
+    ``st[LOAD_X:LOAD_N + 1]`` (N, N m, body FRD, about the CG).
 
     MuJoCo's hull pose is converted to the strip theory's frames: rotation FRD -> NED =
     diag(1, -1, -1) R diag(1, -1, -1) from R (FLU -> NWU), depth = -z of the origin (the CG),
-    rates (p, -q, -r); S at the stage from :func:`stage_integral`.
+    rates (p, -q, -r); S at the stage from :func:`stage_integral`.  Returns (X, Y, Z, K, M, N).
     """
     s = stage_integral(pa, st, stage, proj)
     rn = (R[0], -R[1], -R[2], -R[3], R[4], R[5], -R[6], R[7], R[8])
@@ -325,7 +385,7 @@ def strip_load(pa, st, stage: int, t: float, proj: float, R: Sequence[float], ve
                                         vel[3], -vel[4], -vel[5])
     st[LOAD_X], st[LOAD_Y], st[LOAD_Z] = fx, fy, fz
     st[LOAD_K], st[LOAD_M], st[LOAD_N] = mk, mm, mn
-    return fy, fy, mn
+    return fx, fy, fz, mk, mm, mn
 
 
 def hull_accelerations(pa, R: Sequence[float], ur: float, vr: float, wr: float, p: float, q: float,
@@ -343,6 +403,30 @@ def hull_accelerations(pa, R: Sequence[float], ur: float, vr: float, wr: float, 
             -kr * R[7] - cr * p,
             kp * R[6] - cp * q,
             -rdot, 0.0)
+
+
+def six_dof_qacc(pa, R: Sequence[float], ur: float, vr: float, wr: float, p: float, q: float, rr: float,
+                 delta: float, depth: float, sn: float, se: float, fx: float, fy: float, fz: float,
+                 mk: float, mm: float, mn: float):
+    """qacc_des (7 values) of the 6-DOF hull (``pa[DOF6] = 1``): nu' of
+    :func:`odrc.six_dof.scalar_accelerations` (eq. (1) of :mod:`odrc.six_dof`, FRD) for the
+    FLU relative velocity (ur, vr, wr) and rates (p, q, rr), rudder delta, CG depth (m, for
+    the depth hold) and the external
+    load (fx .. mn; FRD, about the CG), converted as in :func:`hull_accelerations`:
+    nu_r' (FLU) = (u', -v', -w'), V' = R (nu_r' + omega x nu_r) + v_c', angular (p', -q', -r').
+    The attitude enters through the third row of R as it is: (sin theta, cos theta sin phi,
+    cos theta cos phi) = (R[6], R[7], R[8]).  Gravity and buoyancy are both in (1) (MuJoCo's
+    own gravity is cancelled by qfrc_bias)."""
+    o = int(pa[SIX_AT])
+    ud, vd, wd, pd, qd, rd = scalar_accelerations(pa[o:o + N_SCALAR], ur, -vr, -wr, p, -q, -rr, R[6], R[7], R[8],
+                                                  delta, fx, fy, fz, mk, mm, mn, depth)
+    ax = ud + q * wr - rr * vr
+    ay = -vd + rr * ur - p * wr
+    az = -wd + p * vr - q * ur
+    return (R[0] * ax + R[1] * ay + R[2] * az + sn,
+            R[3] * ax + R[4] * ay + R[5] * az - se,
+            R[6] * ax + R[7] * ay + R[8] * az,
+            pd, -qd, -rd, 0.0)
 
 
 def evaluate(pa, st, waves, R: Sequence[float], vel: Sequence[float], qpos, act, ctrl, currents):
@@ -367,8 +451,21 @@ def evaluate(pa, st, waves, R: Sequence[float], vel: Sequence[float], qpos, act,
     vr = R[1] * wx + R[4] * wy + R[7] * vz
     wr = R[2] * wx + R[5] * wy + R[8] * vz
     proj = encounter_projection(pa, wx, wy)
+    if pa[DOF6] != 0.0:
+        if pa[LOAD] != 0.0:
+            fx, fy, fz, mk, mm, fn = strip_load(pa, st, stage, t, proj, R, vel, qpos)
+            dd = fy
+        else:
+            dd = wave_disturbance(pa, st, stage, t, proj, waves)
+            fx = fz = mk = mm = 0.0
+            fy = fn = dd            # the paper's d: (0, d, 0, 0, 0, d), D = T^-1 [1 1]^T
+        end_evaluation(pa, st, stage, currents)
+        st[D] = dd
+        return six_dof_qacc(pa, R, ur, vr, wr, vel[3], vel[4], vel[5], qpos[int(pa[IQ])], -qpos[2], sn, se,
+                            fx, fy, fz, mk, mm, fn)
     if pa[LOAD] != 0.0:
-        dd, fy, fn = strip_load(pa, st, stage, t, proj, R, vel, qpos)
+        fx, fy, fz, mk, mm, fn = strip_load(pa, st, stage, t, proj, R, vel, qpos)
+        dd = fy
         vdot, rdot = sway_yaw_acceleration(pa, -vr, -vel[5], qpos[int(pa[IQ])], 0.0)
         vdot += pa[TI11] * fy + pa[TI12] * fn
         rdot += pa[TI21] * fy + pa[TI22] * fn

@@ -7,6 +7,7 @@ z down (depth, positive below the surface), psi from north positive to starboard
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 from dataclasses import dataclass
@@ -65,12 +66,6 @@ def load_model(config: PlantConfig) -> mujoco.MjModel:
     m.actuator_actrange[act] = (-config.rudder_limit_rad, config.rudder_limit_rad)
     m.geom_pos[m.geom("seabed").id, 2] = -config.seabed_depth_m
     return m
-
-
-def _ro(x) -> np.ndarray:
-    a = np.array(x, dtype=float)
-    a.setflags(write=False)
-    return a
 
 
 @dataclass(frozen=True)
@@ -134,6 +129,20 @@ class Measurement:
     pos: np.ndarray
     vel: np.ndarray
     linvel: np.ndarray
+
+    @classmethod
+    def _from_values(cls, values: tuple) -> "Measurement":
+        """The measurement of the field values in declaration order, without the frozen
+        ``__init__``'s one ``object.__setattr__`` per field (a third of the cost of
+        :meth:`Plant.measurement`); the instance is as frozen as any other."""
+        if len(values) != len(_MEASUREMENT_FIELDS):
+            raise ValueError(f"Measurement: expected {len(_MEASUREMENT_FIELDS)} values, got {len(values)}")
+        m = object.__new__(cls)
+        m.__dict__.update(zip(_MEASUREMENT_FIELDS, values))
+        return m
+
+
+_MEASUREMENT_FIELDS = tuple(f.name for f in dataclasses.fields(Measurement))
 
 
 class Plant:
@@ -327,18 +336,19 @@ class Plant:
         ax, ay, az, _, _, rdot_flu, _ = d.qacc.tolist()
         vdot_flu = R01 * ax + R11 * ay + R21 * az - (r * ur - p * wr)
         s = self._sensor
-        sd = d.sensordata
-        return Measurement(
-            t=float(d.time), x=x, y=-y, z=-zz,
-            roll=math.atan2(R21, R22), pitch=math.asin(max(-1.0, min(1.0, R20))),
-            psi=math.atan2(-R10, R00), psi_unwrapped=float(hy.state[PSI_U]),
-            u=ur, v=-vr, w=-wr, p=p, q=-q, r=-r, u_abs=ua, v_abs=-va, w_abs=-wa,
-            v_dot=-vdot_flu, r_dot=-rdot_flu,
-            rudder=float(d.qpos[self._rudder_qpos]), rudder_cmd=self._cmd,
-            rudder_setpoint=float(d.act[self._act]), wave_d=hy.d, current_n=cn, current_e=ce,
-            gyro=_ro(sd[s["gyro"]]), accel=_ro(sd[s["accel"]]), mag=_ro(sd[s["mag"]]),
-            quat=_ro(sd[s["quat"]]), pos=_ro(sd[s["pos"]]), vel=_ro(sd[s["vel"]]),
-            linvel=_ro(sd[s["linvel"]]))
+        sd = d.sensordata.copy()    # one read-only copy; the raw sensors are views of it
+        sd.setflags(write=False)
+        return Measurement._from_values((
+            float(d.time), x, -y, -zz,
+            math.atan2(R21, R22), math.asin(max(-1.0, min(1.0, R20))),
+            math.atan2(-R10, R00), float(hy.state[PSI_U]),
+            ur, -vr, -wr, p, -q, -r, ua, -va, -wa,
+            -vdot_flu, -rdot_flu,
+            float(d.qpos[self._rudder_qpos]), self._cmd,
+            float(d.act[self._act]), hy.d, cn, ce,
+            sd[s["gyro"]], sd[s["accel"]], sd[s["mag"]],
+            sd[s["quat"]], sd[s["pos"]], sd[s["vel"]],
+            sd[s["linvel"]]))
 
     def encounter_frequencies(self) -> np.ndarray:
         """omega_e,i now (rad/s): constant for encounter "none"/"fixed", from the state for "follow"."""

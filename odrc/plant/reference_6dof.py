@@ -10,6 +10,13 @@ kernel uses, so a kernel checked against this is checked against independent cod
 actual rudder angle of a plant run), ``tau_ext`` an optional external load (6 values, body
 FRD about CG: a wave load, or the paper's d as (0, d, 0, 0, 0, d)).  No current: nu is the
 velocity relative to still water.
+
+Strip-theory wave loads (``strip_block``): the load of :func:`odrc.strip_theory.wave_loads`
+(the physics, shared with the plant; this reference checks its coupling to MuJoCo's six
+degrees of freedom) at the reference's own state: rotation from the Euler angles
+(:func:`odrc.six_dof.rotation_matrix`), depth z, rates (p, q, r), and S, the displacement
+along the propagation direction relative to the water, integrated as a 13th state
+S' = V_rel . e (V_rel = the horizontal part of J(eta) nu: no current).
 """
 
 from __future__ import annotations
@@ -21,7 +28,8 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from ..errors import SimulationError
-from ..six_dof import SixDofParams, six_dof_derivative, straight_run_state
+from ..six_dof import SixDofParams, rotation_matrix, six_dof_derivative, straight_run_state
+from ..strip_theory import COS_CHI, SIN_CHI, wave_loads
 
 ExternalLoad = Callable[[float, np.ndarray, np.ndarray], Sequence[float]]
 
@@ -34,11 +42,23 @@ class SixDofResult:
     t: np.ndarray
     eta: np.ndarray
     nu: np.ndarray
+    S: np.ndarray | None = None
+
+
+def strip_load_at(block: Sequence[float], t: float, S: float, eta: np.ndarray, nu: np.ndarray) -> np.ndarray:
+    """The strip-theory load (6,) (N, N m; body FRD about CG) on the hull at pose ``eta``,
+    velocity ``nu`` and displacement S along the waves (:func:`odrc.strip_theory.wave_loads`)."""
+    R = rotation_matrix(float(eta[3]), float(eta[4]), float(eta[5]))
+    vel = R @ np.asarray(nu[:3], dtype=float)
+    proj = float(vel[0] * block[COS_CHI] + vel[1] * block[SIN_CHI])
+    return np.array(wave_loads(block, 0, t, S, R.ravel().tolist(), float(eta[2]), proj,
+                               float(nu[3]), float(nu[4]), float(nu[5])))
 
 
 def reference_6dof(params: SixDofParams, t_grid: np.ndarray, rudder_of_t: Callable[[float], float], *,
                    eta0: Sequence[float] | None = None, nu0: Sequence[float] | None = None,
-                   tau_ext: ExternalLoad | None = None, rtol: float = 1e-10, atol: float = 1e-12,
+                   tau_ext: ExternalLoad | None = None, strip_block: Sequence[float] | None = None,
+                   rtol: float = 1e-10, atol: float = 1e-12,
                    max_step: float = 0.5, method: str = "DOP853") -> SixDofResult:
     """Integrate (1) of :mod:`odrc.six_dof` with ``solve_ivp`` on ``t_grid``.
 
@@ -54,6 +74,10 @@ def reference_6dof(params: SixDofParams, t_grid: np.ndarray, rudder_of_t: Callab
         from the origin.
     tau_ext : callable (t, eta, nu) -> 6 values, optional
         External generalised force (N, N m), body FRD about CG.
+    strip_block : float sequence, optional
+        A block of :func:`odrc.strip_theory.strip_parameters` (built with z_axis_m = -BG, so
+        that its moments are about the CG): its load is added to ``tau_ext``, with S
+        integrated from 0 (``SixDofResult.S``).
     rtol, atol, max_step, method
         Passed to ``solve_ivp``; ``max_step`` keeps the step below the rudder series'
         features.
@@ -66,13 +90,25 @@ def reference_6dof(params: SixDofParams, t_grid: np.ndarray, rudder_of_t: Callab
         s0[:6] = np.asarray(eta0, dtype=float).reshape(6)
     if nu0 is not None:
         s0[6:] = np.asarray(nu0, dtype=float).reshape(6)
+    block = None if strip_block is None else [float(x) for x in strip_block]
+    if block is not None:
+        s0 = np.append(s0, 0.0)
+    ex, ey = (0.0, 0.0) if block is None else (block[COS_CHI], block[SIN_CHI])
 
     def rhs(t: float, s: np.ndarray) -> np.ndarray:
-        load = None if tau_ext is None else np.asarray(tau_ext(t, s[:6], s[6:]), dtype=float).reshape(6)
-        return six_dof_derivative(params, t, s, float(rudder_of_t(t)), load)
+        eta, nu = s[:6], s[6:12]
+        load = None if tau_ext is None else np.asarray(tau_ext(t, eta, nu), dtype=float).reshape(6)
+        if block is not None:
+            strip = strip_load_at(block, t, float(s[12]), eta, nu)
+            load = strip if load is None else load + strip
+        out = six_dof_derivative(params, t, s[:12], float(rudder_of_t(t)), load)
+        if block is None:
+            return out
+        return np.append(out, out[0] * ex + out[1] * ey)
 
     sol = solve_ivp(rhs, (t_grid[0], t_grid[-1]), s0, method=method, t_eval=t_grid, rtol=rtol,
                     atol=atol, max_step=max_step)
     if not sol.success:
         raise SimulationError(f"reference_6dof: solve_ivp failed: {sol.message}")
-    return SixDofResult(sol.t, sol.y[:6].T.copy(), sol.y[6:].T.copy())
+    return SixDofResult(sol.t, sol.y[:6].T.copy(), sol.y[6:12].T.copy(),
+                        None if block is None else sol.y[12].copy())

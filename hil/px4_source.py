@@ -5,7 +5,8 @@ TCP 127.0.0.1:4560+N) whose ``prepare`` also finds the build and claims an insta
 whose ``start`` starts ``bin/px4`` (:class:`hil.px4_firmware.Px4Sitl`, the project's
 airframe) and waits for its connection, and whose ``warmup`` runs PX4's start-up in lockstep
 before the scenario's t = 0 (the run loop then resets the plant; PX4's clock and position
-stay continuous: the step number and a horizontal position offset carry on).
+stay continuous: the step number goes on, and PX4's world is turned and shifted so that the
+hull is where, and heads where, PX4 last saw it: :class:`_Moved`).
 
 Heading.  PX4's Ackermann rover stack (v1.16) supports Offboard with a *position* or a
 *velocity* set-point (``AckermannOffboardMode``: velocity -> speed = |v_NE| and yaw
@@ -52,7 +53,15 @@ PX4_MAIN_OFFBOARD = 6
 #: SET_POSITION_TARGET_LOCAL_NED type_mask: use vx, vy, vz only.
 VELOCITY_ONLY_MASK = (1 | 2 | 4) | (64 | 128 | 256) | 1024 | 2048
 
-EXTRA_COLUMNS_PX4 = ("px4_armed", "px4_offboard", "px4_yaw", "px4_time_s")
+EXTRA_COLUMNS_PX4 = ("px4_armed", "px4_offboard", "px4_yaw", "px4_roll", "px4_pitch", "px4_time_s")
+#: The bridge's fault counters that are lockstep faults of a PX4 run (``lockstep_faults`` in
+#: ``metrics.json``, with the waits for PX4's clock that timed out): a wait for an answer that
+#: timed out, an answer gap (no answer for ``answer_gap_s`` while PX4 is answering), a lost
+#: connection, a failsafe, a malformed actuator message.  Not counted: ``stale_actuators``
+#: (an answer for a step the bridge did not wait on, applied one step later; a statistic of
+#: not waiting between PX4's ticks, like ``steps_without_answer``).
+LOCKSTEP_FAULTS = ("lockstep_timeouts", "answer_gaps", "disconnects", "failsafe_entries", "nonfinite_actuator",
+                   "out_of_range_actuator")
 
 
 class Px4Offboard:
@@ -80,6 +89,8 @@ class Px4Offboard:
         self.heartbeats = 0
         self.px4_time_us: int | None = None               # PX4's lockstep clock, from time_boot_ms
         self.yaw: float | None = None
+        self.roll: float | None = None
+        self.pitch: float | None = None
         self.statustext: list[tuple[float, str]] = []
         self.acks: list[tuple[int, int]] = []
         self.milestones: dict[str, float] = {}
@@ -160,7 +171,7 @@ class Px4Offboard:
             if self.offboard:
                 self.milestones.setdefault("offboard_s", t_sim)
         elif t == "ATTITUDE":
-            self.yaw = float(m.yaw)
+            self.yaw, self.roll, self.pitch = float(m.yaw), float(m.roll), float(m.pitch)
         elif t == "STATUSTEXT":
             text = m.text if isinstance(m.text, str) else m.text.decode("ascii", "replace")
             text = text.rstrip("\x00")
@@ -218,17 +229,26 @@ class Px4Offboard:
                 "link": self.stats.as_dict()}
 
 
-class _Shifted:
-    """A measurement with its horizontal position moved by (dn, de) NED (the raw NWU ``pos``)."""
+class _Moved:
+    """A measurement as PX4 sees it after a plant reset: position, velocity and attitude (the raw
+    NWU ``pos``, ``linvel``, ``quat``) turned about the vertical by ``a`` (rad, NWU) and
+    shifted by ``o`` (m, NWU), so that PX4's world goes on where the start-up left it.  The
+    body-frame sensors (gyro, accelerometer) are unchanged; the bridge's compass is computed
+    from ``quat``, so it turns with it."""
 
-    __slots__ = ("_m", "pos")
+    __slots__ = ("_m", "pos", "linvel", "quat")
 
-    def __init__(self, meas, dn: float, de: float) -> None:
+    def __init__(self, meas, a: float, o: tuple[float, float]) -> None:
         import numpy as np
 
         self._m = meas
-        p = meas.pos
-        self.pos = np.array([p[0] + dn, p[1] - de, p[2]])
+        c, s = math.cos(a), math.sin(a)
+        p, v, q = meas.pos, meas.linvel, meas.quat
+        self.pos = np.array([c * p[0] - s * p[1] + o[0], s * p[0] + c * p[1] + o[1], p[2]])
+        self.linvel = np.array([c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]])
+        hw, hz = math.cos(a / 2), math.sin(a / 2)          # (hw, 0, 0, hz) x q: a turn about z first
+        self.quat = np.array([hw * q[0] - hz * q[3], hw * q[1] - hz * q[2], hw * q[2] + hz * q[1],
+                              hw * q[3] + hz * q[0]])
 
     def __getattr__(self, name):
         return getattr(self._m, name)
@@ -280,7 +300,9 @@ class Px4Source(HilBridge):
         self.window_waits = 0
         self.window_timeouts = 0
         self._k0 = 0
-        self._shift = (0.0, 0.0)
+        self._turn = 0.0                                   # PX4's frame = plant's turned by this (NWU, rad)
+        self._offset = (0.0, 0.0)                          # ... and shifted by this (NWU, m)
+        self.reset_heading_jump_deg: float | None = None
         self._instance = None
         self._cpu0: float | None = None
         self.one_cpu = one_cpu
@@ -347,7 +369,7 @@ class Px4Source(HilBridge):
                     pass
             self._check_alive()
             raise LinkClosed("PX4's simulator connection closed" + self._why())
-        shifted = _Shifted(meas, *self._shift) if self._shift != (0.0, 0.0) else meas
+        shifted = _Moved(meas, self._turn, self._offset) if (self._turn, self._offset) != (0.0, (0.0, 0.0)) else meas
         rudder = super().exchange(shifted, k + self._k0, last)
         ob.update((t_usec - 1_000_000) * 1e-6)            # PX4's time: continuous across the reset
         return rudder
@@ -366,7 +388,7 @@ class Px4Source(HilBridge):
             raise LinkClosed(f"PX4 stopped: {self.px4.exit_reason()}")
 
     def exchange(self, meas, k: int, last: bool) -> float:
-        self.offb.set_heading(self._reference(max(0.0, float(meas.t))))
+        self.offb.set_heading(self._reference(max(0.0, float(meas.t))) - self._turn)
         return self._px4_step(meas, k, last)
 
     def rudder(self, t_sim: float, limit_rad: float, sign: int) -> float:
@@ -387,14 +409,23 @@ class Px4Source(HilBridge):
                 raise LinkClosed(f"PX4 not armed in Offboard after {self.startup_max_s:g} s of start-up; last "
                                  "messages: " + "; ".join(s for _, s in self.offb.statustext[-3:]))
             meas = plant.measurement()
-            self.offb.set_heading(self._reference(0.0))
+            self.offb.set_heading(self._reference(0.0) - self._turn)
             rudder = self._px4_step(meas, k, False)
             plant.step(rudder)
             k += 1
         self.startup_s = plant.time - t0
         end = plant.measurement()
         self._k0 += k
-        self._shift = (self._shift[0] + end.x - start.x, self._shift[1] + end.y - start.y)
+        # The run loop now resets the plant to ``start``: turn and shift PX4's world so that the
+        # hull is where, and heads where, PX4 last saw it (without this, PX4 saw the heading jump
+        # back at t = 0 by what the sea turned the hull during the start-up: 0.2-3.8 deg measured,
+        # ``reset_heading_jump_deg``; a jump its EKF, trusting the gyro, took tens of seconds to follow).
+        seen = _Moved(end, self._turn, self._offset)
+        self.reset_heading_jump_deg = math.degrees(math.remainder(end.psi - start.psi, 2 * math.pi))
+        self._turn -= math.remainder(end.psi - start.psi, 2 * math.pi)          # NWU yaw = -NED heading
+        c, s = math.cos(self._turn), math.sin(self._turn)
+        p = start.pos
+        self._offset = (seen.pos[0] - (c * p[0] - s * p[1]), seen.pos[1] - (s * p[0] + c * p[1]))
         return self.startup_s
 
     def row(self, meas):
@@ -402,15 +433,21 @@ class Px4Source(HilBridge):
         ob = self.offb
         extra["armed"] = float(ob.armed) if ob.heartbeats else extra["armed"]
         extra.update({"px4_armed": float(ob.armed), "px4_offboard": float(ob.offboard),
-                      "px4_yaw": ob.yaw if ob.yaw is not None else math.nan,
+                      "px4_yaw": math.remainder(ob.yaw + self._turn, 2 * math.pi) if ob.yaw is not None else math.nan,
+                      "px4_roll": ob.roll if ob.roll is not None else math.nan,
+                      "px4_pitch": ob.pitch if ob.pitch is not None else math.nan,
                       "px4_time_s": (ob.px4_time_us - 1_000_000) * 1e-6 if ob.px4_time_us else math.nan})
         return psi_ref, extra
 
     def metrics(self, wall_s: float) -> dict[str, Any]:
         m = super().metrics(wall_s)
         fw = self.px4
-        m = {"startup_s": self.startup_s, "bridge": m,
+        f = m.get("faults") or {}
+        m = {"startup_s": self.startup_s,
+             "lockstep_faults": int(sum(int(f.get(k, 0)) for k in LOCKSTEP_FAULTS) + self.window_timeouts),
+             "bridge": m,
              "px4": {"offboard": self.offb.summary() if self.offb else None,
+                     "reset_heading_jump_deg": self.reset_heading_jump_deg,
                      "window_waits": self.window_waits, "window_timeouts": self.window_timeouts,
                      "instance": fw.n if fw else None, "shared_cpu": self.cpu,
                      "cpu_s": {"px4": fw.cpu_s() if fw else None,

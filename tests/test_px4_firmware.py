@@ -259,3 +259,94 @@ def test_odrc_compare_runs_px4_beside_an_in_process_controller(tmp_path, capsys)
     fw = m["px4"]["firmware"]
     assert fw["ulogs"] == [] and fw["ulog"].startswith("off")          # compare runs PX4 without its ULog
     assert m["px4"]["offboard"]["armed"] and str(build) in str(fw["build"])
+
+
+# -- the shipped tuning, regression baselines (real PX4) -----------------------------------------
+TUNED = ("RA_MAX_STR_ANG", "RA_WHEEL_BASE", "RA_STR_RATE_LIM", "RO_YAW_RATE_TH", "RO_YAW_RATE_LIM",
+         "RO_YAW_ACCEL_LIM", "RO_YAW_RATE_P", "RO_YAW_RATE_I", "RO_YAW_P", "EKF2_GPS_DELAY")
+
+
+def test_every_airframe_parameter_is_one_the_px4_binary_knows():
+    """A misspelt or retired name in ``param set-default`` is silently ignored by PX4: every
+    name the airframe sets must be in the binary's parameter table, and the tuned section
+    (after the marker) sets the heading gains."""
+    import re
+
+    build = _build()
+    text = AIRFRAME.read_text()
+    names = re.findall(r"^param set-default ([A-Z0-9_]+) ", text, flags=re.M)
+    assert len(names) > 30
+    binary = (build / "bin" / "px4").read_bytes()
+    missing = [n for n in names if b"\0" + n.encode() + b"\0" not in binary and n != "SIM_GZ_EN"]
+    assert missing == [], missing                      # SIM_GZ_EN: only in builds with the gz bridge
+    tuned = text.split("# --- Heading control tuned")[1]
+    assert all(f"param set-default {n} " in tuned or f"param set-default {n} " in text for n in TUNED)
+    assert "param set-default RO_YAW_P " in tuned and "param set-default RA_WHEEL_BASE " in tuned
+
+
+def _heading_errors_deg(log):
+    return np.degrees(np.angle(np.exp(1j * (log["psi"] - log["psi_ref"]))))
+
+
+@pytest.mark.slow
+def test_tuned_px4_holds_each_heading_step_within_3_deg(tmp_path):
+    """``odrc run --scenario heading-steps --controller px4`` with the shipped airframe:
+    completed, no lockstep fault, and over the 3 s before each next step (t = 10 s, 50 s) the
+    true heading within 3 deg of the reference (measured with the 3-DOF plant: at most 2.1-2.3
+    deg before t = 10 s, where PX4's yaw estimate sits ~1.2 deg above the true heading, and
+    0.6 deg before t = 50 s; with PX4's stock gains 16.5 deg before t = 50 s; docs/px4.md).
+    The +30 deg step overshoots less than 3 deg."""
+    _build()
+    from odrc.cli import main
+
+    out = tmp_path / "run"
+    assert main(["run", "--scenario", "heading-steps", "--controller", "px4", "--px4-ulog", "off", "--out", str(out),
+                 "--no-plots", "--quiet"]) == 0
+    import json
+
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["status"] == "completed" and m["lockstep_faults"] == 0 and m["sim_s"] == pytest.approx(100.0)
+    log = read_log(out / "log.csv")
+    t, e = log["t"], _heading_errors_deg(log)
+    worst = {}
+    for t_step in (10.0, 50.0):
+        window = (t >= t_step - 3.0) & (t < t_step - 1e-9)
+        assert window.sum() > 50
+        worst[t_step] = float(np.abs(e[window]).max())
+    print(f"\nmax |heading error| over the 3 s before each step (deg): {worst}")
+    assert all(w < 3.0 for w in worst.values()), worst
+    assert e[(t > 10) & (t < 50)].max() < 3.0                   # the +30 deg step overshoots < 3 deg
+
+
+@pytest.mark.slow
+def test_committed_px4_baselines_pass(tmp_path, capsys):
+    """``odrc regress --controllers px4 --scenarios heading-steps,moderate`` passes against the
+    committed baselines, two PX4 instances at once; the step counts are identical, the
+    start-up and the rudder metrics within PX4's tolerances, the heading metrics recorded
+    (odrc.regress.judge.PX4_RULES says what varies between runs and why)."""
+    _build()
+    import json
+    from pathlib import Path
+
+    from odrc.cli import main
+
+    baselines = Path(__file__).resolve().parent / "baselines"
+    for key in ("heading-steps__px4", "moderate__px4"):
+        assert (baselines / f"{key}.json").exists(), key
+    rc = main(["regress", "--controllers", "px4", "--scenarios", "heading-steps,moderate", "--baselines",
+               str(baselines), "--workers", "2", "--keep", str(tmp_path)])
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    assert "2 cases" in out and "2 pass" in out
+    for key in ("heading-steps__px4", "moderate__px4"):
+        m = json.loads((tmp_path / key / "metrics.json").read_text())
+        b = json.loads((baselines / f"{key}.json").read_text())["metrics"]
+        assert m["status"] == "completed" and m["lockstep_faults"] == 0 and 1.0 < m["startup_s"] < 30.0
+        for name in ("steps", "rows"):
+            assert m[name] == b[name]["value"], name
+        assert b["startup_s"]["direction"] == "lower" and b["startup_s"]["abs_tol"] > 0
+        for name in ("rms_rudder", "rms_rudder_rate"):
+            assert b[name]["direction"] == "lower" and 0 < b[name]["rel_tol"] <= 0.5, name
+            assert m[name] <= b[name]["value"] * (1 + b[name]["rel_tol"]) + b[name]["abs_tol"], name
+        for name in ("rms_psi_e", "max_abs_psi_e", "J"):          # PX4's yaw estimate: recorded (PX4_RULES)
+            assert b[name]["direction"] == "record" and name in m, name

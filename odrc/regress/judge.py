@@ -82,6 +82,29 @@ FIRMWARE_RULES: dict[str, Rule] = {
     "saturated_fraction": Rule("lower", abs_tol=5e-3),
     "settling_time_s": Rule("lower", rel_tol=0.05, abs_tol=2.0),
 }
+#: PX4 SITL (``px4``) on top of :data:`FIRMWARE_RULES`.  PX4's runs do not repeat to the bit:
+#: its start-up is not decided to the frame (armed 3.75-4.94 s after boot: the Offboard
+#: client's mode and arm commands travel over UDP beside the lockstep, and PX4's modules run in
+#: threads on its clock), and its EKF's yaw estimate in the sea carries that into the run.
+#: Three runs of each case (seed 11, shipped airframe, two at once, 6-DOF plant; docs/px4.md,
+#: "Regression"), spread (max - min over min): heading-steps IAE 4.6 %, rms psi_e 1.7 %,
+#: rudder 1.5-1.6 %, J 51 %; moderate max |psi_e| 37 %, IAE 31 %, rms psi_e 24 %, rms rudder
+#: 14 %, rudder rate 8 %, J 8.5x.  Eight runs of moderate (seed 11) in all gave rms psi_e
+#: 0.071-0.42 rad: the error of PX4's yaw *estimate* (4-26 deg; PX4 holds its own estimate to
+#: within 1 deg), which no tolerance of a regression check covers.  So the heading metrics of a
+#: PX4 case are recorded, not judged (heading-steps' heading is judged by the 3 deg criterion
+#: of tests/test_px4_firmware.py instead), and what is judged is what repeats: the rudder
+#: (about twice its spread), the start-up (may grow by 2 s), the lockstep faults (stay 0) and
+#: the counts.
+PX4_RULES: dict[str, Rule] = {
+    "startup_s": Rule("lower", abs_tol=2.0),
+    "J": Rule("record"), "rms_psi_e": Rule("record"), "max_abs_psi_e": Rule("record"), "iae_psi_e": Rule("record"),
+    "settling_time_s": Rule("record"),
+    "rms_rudder": Rule("lower", rel_tol=0.30, abs_tol=1e-6), "rms_rudder_rate": Rule("lower", rel_tol=0.15, abs_tol=1e-6),
+    "saturated_fraction": Rule("lower", abs_tol=5e-3),
+}
+#: External pilots whose runs need rules of their own, on top of :data:`FIRMWARE_RULES`.
+PILOT_RULES: dict[str, dict[str, Rule]] = {"px4": PX4_RULES}
 #: A numeric metric nobody has classified yet is judged two-sided, like a tracking metric.
 UNKNOWN_NUMERIC_RULE = Rule("equal", rel_tol=1e-3, abs_tol=1e-6)
 
@@ -93,9 +116,11 @@ def is_number(v: Any) -> bool:
 
 def rule_for(name: str, value: Any, controller: str) -> Rule:
     """The default rule of a metric; every judged metric of a manoeuvre is two-sided; an
-    external pilot's tracking metrics take :data:`FIRMWARE_RULES`."""
+    external pilot's tracking metrics take :data:`FIRMWARE_RULES` (and its own in
+    :data:`PILOT_RULES`, e.g. PX4's)."""
     spec = REGISTRY.get(controller)
-    rule = FIRMWARE_RULES.get(name) if spec is not None and not spec.in_process else None
+    external = spec is not None and not spec.in_process
+    rule = (PILOT_RULES.get(controller, {}).get(name) or FIRMWARE_RULES.get(name)) if external else None
     rule = rule or DEFAULT_RULES.get(name)
     if rule is None:
         rule = UNKNOWN_NUMERIC_RULE if is_number(value) else Rule("equal")

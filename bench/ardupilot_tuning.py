@@ -79,6 +79,32 @@ def step_numbers(log) -> dict[str, float]:
     return out
 
 
+def plot_step_responses(results: dict, title: str, path: str, bands, band_deg: float = 3.0) -> None:
+    """Heading and rudder of each flight of ``results`` ({label: log}) against the reference,
+    with a +-``band_deg`` band around each held heading of ``bands`` ([((t0, t1), deg), ...])."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    for label, log in results.items():
+        ax1.plot(log["t"], np.degrees(log["psi"]), label=label)
+        ax2.plot(log["t"], np.degrees(log["rudder"]), label=label)
+    log = next(iter(results.values()))
+    ax1.plot(log["t"], np.degrees(log["psi_ref"]), "k--", lw=1, label="reference")
+    for (t0, t1), y in bands:
+        ax1.fill_between([t0, t1], y - band_deg, y + band_deg, color="0.88", zorder=0)
+    ax1.set_ylabel("heading (deg)")
+    ax1.legend(loc="lower left")
+    ax1.set_title(title)
+    ax2.set_ylabel("rudder (deg)")
+    ax2.set_xlabel("t (s)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    print(f"\nfigure: {path}")
+
+
 def main() -> None:
     from hil.firmware import BOAT_PARAMS
 
@@ -116,27 +142,9 @@ def main() -> None:
             for k, v in nums.items():
                 print(f"  {k:<24} {v:+7.2f} deg")
         if args.figure:
-            import matplotlib
-
-            matplotlib.use("Agg")
-            import matplotlib.pyplot as plt
-
-            fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
-            for label, log in results.items():
-                ax1.plot(log["t"], np.degrees(log["psi"]), label=label)
-                ax2.plot(log["t"], np.degrees(log["rudder"]), label=label)
-            log = next(iter(results.values()))
-            ax1.plot(log["t"], np.degrees(log["psi_ref"]), "k--", lw=1, label="reference")
-            for y in (30, -45):
-                ax1.axhspan(y - 3, y + 3, color="0.9", zorder=0)
-            ax1.set_ylabel("heading (deg)")
-            ax1.legend(loc="lower left")
-            ax1.set_title("heading-steps flown by ArduPilot Rover SITL: default gains vs tuned for this hull")
-            ax2.set_ylabel("rudder (deg)")
-            ax2.set_xlabel("t (s)")
-            fig.tight_layout()
-            fig.savefig(args.figure, dpi=110)
-            print(f"\nfigure: {args.figure}")
+            bands = [((10, 50), 30), ((50, 100), -45)]
+            plot_step_responses(results, "heading-steps flown by ArduPilot Rover SITL: default gains vs tuned for "
+                                "this hull", args.figure, bands)
 
 
 if __name__ == "__main__":

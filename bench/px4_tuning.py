@@ -174,27 +174,11 @@ def main() -> None:
             print(f"  criterion margin (3 deg - max |e| over the 3 s before t = 10, 50 s) "
                   f"{criterion_margin(log):+.2f} deg")
         if args.figure:
-            import matplotlib
+            from ardupilot_tuning import plot_step_responses
 
-            matplotlib.use("Agg")
-            import matplotlib.pyplot as plt
-
-            fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
-            for label, log in results.items():
-                ax1.plot(log["t"], np.degrees(log["psi"]), label=label)
-                ax2.plot(log["t"], np.degrees(log["rudder"]), label=label)
-            log = next(iter(results.values()))
-            ax1.plot(log["t"], np.degrees(log["psi_ref"]), "k--", lw=1, label="reference")
-            for (t0, t1), y in zip(((0, 10), (10, 50), (50, 100)), (0, 30, -45)):
-                ax1.fill_between([t0, t1], y - BAND_DEG, y + BAND_DEG, color="0.88", zorder=0)
-            ax1.set_ylabel("heading (deg)")
-            ax1.legend(loc="lower left")
-            ax1.set_title("heading-steps flown by PX4 SITL (Offboard): stock rover gains vs tuned for this hull")
-            ax2.set_ylabel("rudder (deg)")
-            ax2.set_xlabel("t (s)")
-            fig.tight_layout()
-            fig.savefig(args.figure, dpi=110)
-            print(f"\nfigure: {args.figure}")
+            plot_step_responses(results, "heading-steps flown by PX4 SITL (Offboard): stock rover gains vs tuned "
+                                "for this hull", args.figure, [((0, 10), 0), ((10, 50), 30), ((50, 100), -45)],
+                                BAND_DEG)
 
 
 if __name__ == "__main__":

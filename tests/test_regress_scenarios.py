@@ -27,10 +27,11 @@ def test_every_library_scenario_is_listed_with_a_one_line_description(capsys):
 
 
 @pytest.mark.parametrize("name", PHYSICAL)
-def test_physical_scenarios_use_the_coefficient_model_with_froude_krylov_waves(name):
+def test_physical_scenarios_use_six_dof_and_strip_theory_waves(name):
     sc = load_scenario(name)
     assert sc.get("model", "kind") == "coefficients"
-    assert sc.get("wave", "load") == "froude-krylov"
+    assert sc.dof == 6
+    assert sc.get("wave", "load") == "strip"
     assert sc.get("wave", "encounter") == "follow"
     assert sc.name == name
 

@@ -147,6 +147,12 @@ def strip_disturbance_model(sc: Scenario, model: SwayYawModel, sea: Sea) -> tupl
     -omega_e,i sin theta_i] (13)-(15) (omega_e,i = omega_i - k_i u0 cos beta, signed, the rate of
     theta_i), H = [[Yc, -Ys / omega_e], [Nc, -Ns / omega_e]], and the load enters (v', r') as
     T^-1 [Y, N] like in the plant: D = [T^-1; 0], so E = D H replaces the paper's D H of (7).
+
+    With six degrees of freedom the plant's Table 2 forces act on the sway velocity relative
+    to the waves' orbital velocity (:mod:`odrc.six_dof`), so the waves also force sway and yaw
+    through the linear terms, -A1(u0) [v_orb; 0] = -T A[:2, 0] v_orb
+    (``relative_sway`` of :func:`odrc.strip_theory.nominal_load_gains`): part of the load the
+    exosystem models.
     """
     from .hull_geometry import neutral_spheroid
     from .strip_theory import nominal_load_gains, strip_parameters
@@ -157,9 +163,18 @@ def strip_disturbance_model(sc: Scenario, model: SwayYawModel, sea: Sea) -> tupl
     speed = sc.sections["model"]["speed_m_s"]
     heading = nominal_heading_rad(sc)
     # the plant's block (odrc.plant.kernel.parameters): the hull's spheroid, the CG on its axis
+    ca, cv, relative = 1.0, None, None
+    if sc.dof == 6:
+        # the 6-DOF plant's diffraction mass is the hull's added mass (odrc.plant.kernel.parameters)
+        from .six_dof import diffraction_coefficients, six_dof_params
+        ca, cv = diffraction_coefficients(six_dof_params(speed_m_s=speed))
+        # A1(u0) = T A[:2, :2]: its first column, the forces per unit relative sway
+        relative = tuple(float(x) for x in np.asarray(model.T) @ np.asarray(model.A)[:2, 0])
     block = strip_parameters(neutral_spheroid(), sea.amplitudes, sea.omega, sea.phases, sea.direction_rad,
-                             depth, n_strips=sea.strips, z_axis_m=0.0)
-    Yc, Ys, Nc, Ns = nominal_load_gains(block, heading, speed, sc.sections["plant"]["start_depth_m"])
+                             depth, n_strips=sea.strips, z_axis_m=0.0, added_mass_coefficient=ca,
+                             vertical_added_mass_coefficient=cv)
+    Yc, Ys, Nc, Ns = nominal_load_gains(block, heading, speed, sc.sections["plant"]["start_depth_m"],
+                                        relative_sway=relative)
     k = wave_kinematics.wave_number(sea.omega, depth)
     we = wave_kinematics.encounter_frequency(sea.omega, k, speed, sea.direction_rad - heading)
     if np.any(np.abs(we) < 1e-9):

@@ -55,6 +55,21 @@ What each degree of freedom is made of (details and sources in :class:`SixDofPar
   ch. 6 for C_A; PVS ``gnc.m2c``), computed from the symmetric part of the 6 x 6 M (T is not symmetric), so
   nu^T C(nu) nu = 0 for every nu.
 
+Relative velocity (Fossen 2021, ch. 6-8 and ch. 10: nu_r = nu - nu_c).  nu is relative to
+the current; in a seaway the water also moves with the waves' orbital velocity nu_orb (at the
+CG, body FRD, :func:`odrc.strip_theory.orbital_velocity`; irrotational, so no angular part).
+With nu_w = nu - nu_orb,
+
+    M_RB nu' + C_RB(nu) nu + M_A nu_w' + C_A(nu_w) nu_w + D(nu_w) nu_w + g(eta) = tau
+
+and M_A nu_w' = M_A nu' - M_A nu_orb', where -M_A nu_orb' is the diffraction part of the
+strip-theory wave load (:func:`odrc.strip_theory.wave_loads`), not added a second time.  So
+Table 2 and its mirror (with their compensations), the surge resistance and the fins' lift
+(rudder, stern planes: the flow speed u_w) act on nu_w, the rigid body's Coriolis force on
+nu, the thrust law reads u (the speed controller's).  Roll damping is unchanged (p_w = p).
+Without waves nu_orb = 0 and the equations, and the scalar form's bits, are those without
+this term.  The planar plant (dof 3) keeps its still-water velocity.
+
 Natural periods at zero speed (:func:`natural_periods`): roll T = 2 pi sqrt((Ix + A44) /
 (B BG)), pitch T = 2 pi sqrt((Iy + A55) / (B BG)); heave has no hydrostatic stiffness (a
 submerged body), so no natural period.
@@ -463,13 +478,16 @@ def stern_plane_angle(params: SixDofParams, eta: np.ndarray, nu: np.ndarray) -> 
 
 
 def control_forces(params: SixDofParams, nu: np.ndarray, rudder_rad: float,
-                   eta: np.ndarray | None = None) -> np.ndarray:
+                   eta: np.ndarray | None = None, flow_speed_m_s: float | None = None) -> np.ndarray:
     """tau of (1) from the actuators: thrust (surge), rudder B1(u) delta in (Y, N) and, with
-    ``eta`` and a depth hold, the stern planes u^2 (Y_delta, -N_delta) delta_s in (Z, M)."""
+    ``eta`` and a depth hold, the stern planes u^2 (Y_delta, -N_delta) delta_s in (Z, M).
+    The thrust law reads u = nu[0]; the fins' lift scales with the square of the flow speed
+    ``flow_speed_m_s`` past them (the surge relative to the waves' orbital velocity; default u)."""
     u = float(nu[0])
-    b = params.b1_per_speed2 * (u * u) * rudder_rad
+    uf = u if flow_speed_m_s is None else float(flow_speed_m_s)
+    b = params.b1_per_speed2 * (uf * uf) * rudder_rad
     ds = 0.0 if eta is None else stern_plane_angle(params, eta, nu)
-    sz, sm = params.b1_per_speed2 * (u * u) * ds
+    sz, sm = params.b1_per_speed2 * (uf * uf) * ds
     return np.array([thrust_law(params, u), b[0], sz, 0.0, -sm, b[1]])
 
 
@@ -506,19 +524,50 @@ def load_about_cg(params: SixDofParams, load_at_cb: np.ndarray) -> np.ndarray:
     return f
 
 
+def diffraction_coefficients(params: SixDofParams) -> tuple[float, float]:
+    """(C_a horizontal, C_a vertical) of the strip theory's diffraction force for this hull:
+    its own added mass per displaced mass, A22 / rho V and A33 / rho V (sway: Table 2's
+    T11 - m; heave: Lamb's k2 m_f), rho V = B / g.
+
+    In the relative-velocity form (module docstring) the diffraction force must be -M_A nu_orb',
+    the hull's added mass times the water's acceleration, so that a hull that moves with the
+    water feels no relative-acceleration force (for :func:`odrc.strip_theory.strip_parameters`).
+    """
+    rho_v = params.buoyancy_n / GRAVITY_M_S2
+    M = params.mass_matrix
+    return float((M[1, 1] - params.mass_kg) / rho_v), float((M[2, 2] - params.mass_kg) / rho_v)
+
+
+def rigid_body_mass_matrix(params: SixDofParams) -> np.ndarray:
+    """M_RB = diag(m, m, m, Ix, Iy, Iz) (Fossen 2021, ch. 3, CG at the origin)."""
+    return np.diag([params.mass_kg] * 3 + [float(x) for x in params.inertia_kg_m2])
+
+
 def body_accelerations(params: SixDofParams, eta: np.ndarray, nu: np.ndarray, rudder_rad: float,
-                       tau_external: np.ndarray | None = None) -> np.ndarray:
-    """nu' = M^-1 (tau + tau_ext - C(nu) nu - D(nu) nu - g(eta)), (6,), eq. (1)."""
+                       tau_external: np.ndarray | None = None, nu_orb: np.ndarray | None = None) -> np.ndarray:
+    """nu' = M^-1 (tau + tau_ext - C(nu) nu - D(nu) nu - g(eta)), (6,), eq. (1).
+
+    With the waves' orbital velocity ``nu_orb`` = (u, v, w) at the CG (m/s, FRD): the
+    relative-velocity form (module docstring), nu_w = nu - (nu_orb, 0, 0, 0),
+    nu' = M^-1 (tau(nu, u_w) + tau_ext - C_RB(nu) nu - C_A(nu_w) nu_w - D(nu_w) nu_w - g(eta)).
+    """
     nu = np.asarray(nu, dtype=float)
-    rhs = (control_forces(params, nu, rudder_rad, eta) - _coriolis_force(params, nu)
-           - damping_forces(params, nu) - restoring_forces(params, eta))
+    if nu_orb is None:
+        rhs = (control_forces(params, nu, rudder_rad, eta) - _coriolis_force(params, nu)
+               - damping_forces(params, nu) - restoring_forces(params, eta))
+    else:
+        nu_w = nu - np.concatenate([np.asarray(nu_orb, dtype=float).reshape(3), np.zeros(3)])
+        m_rb = rigid_body_mass_matrix(params)
+        coriolis = coriolis_matrix(m_rb, nu) @ nu + coriolis_matrix(params.coriolis_mass - m_rb, nu_w) @ nu_w
+        rhs = (control_forces(params, nu, rudder_rad, eta, flow_speed_m_s=nu_w[0]) - coriolis
+               - damping_forces(params, nu_w) - restoring_forces(params, eta))
     if tau_external is not None:
         rhs = rhs + np.asarray(tau_external, dtype=float)
     return params.mass_matrix_inv @ rhs
 
 
 def six_dof_derivative(params: SixDofParams, t: float, state: np.ndarray, rudder: float,
-                       tau_external: np.ndarray | None = None) -> np.ndarray:
+                       tau_external: np.ndarray | None = None, nu_orb: np.ndarray | None = None) -> np.ndarray:
     """d/dt of state = (eta, nu) (12,), eq. (1): [J(eta) nu, nu'].
 
     Parameters
@@ -533,10 +582,14 @@ def six_dof_derivative(params: SixDofParams, t: float, state: np.ndarray, rudder
     tau_external : array (6,), optional
         External generalised force (N, N m), body FRD about CG (wave loads; the paper's d is
         (0, d, 0, 0, 0, d)).
+    nu_orb : array (3,), optional
+        The waves' orbital velocity at the CG (m/s, FRD): the hydrodynamic forces act on the
+        velocity relative to it (:func:`body_accelerations`).
     """
     state = np.asarray(state, dtype=float)
     eta, nu = state[:6], state[6:]
-    return np.concatenate([euler_kinematics(eta, nu), body_accelerations(params, eta, nu, rudder, tau_external)])
+    return np.concatenate([euler_kinematics(eta, nu),
+                           body_accelerations(params, eta, nu, rudder, tau_external, nu_orb)])
 
 
 # -- what the parameters predict ---------------------------------------------------------------
@@ -608,8 +661,9 @@ def straight_run_eigenvalues(params: SixDofParams) -> np.ndarray:
  KP_ROLL, KPP_ROLL,                     # roll damping
  IZ_IY,                                 # Iz - Iy (kg m^2), the roll row of C_RB
  WMB, BBG,                              # W - B (N), B BG (N m)
- DS_ON, ZD, LOS, KTH, KQ, DS_LIM) = range(48)  # depth hold: 1.0 on, z_d, Delta, K_theta, K_q, limit
-N_SCALAR = DS_LIM + 1
+ DS_ON, ZD, LOS, KTH, KQ, DS_LIM,      # depth hold: 1.0 on, z_d, Delta, K_theta, K_q, limit
+ MRB, IXRB, IYRB, IZRB) = range(52)     # M_RB = diag(m, m, m, Ix, Iy, Iz): C_RB and C_A apart
+N_SCALAR = IZRB + 1
 
 
 def scalar_parameters(params: SixDofParams) -> np.ndarray:
@@ -632,6 +686,8 @@ def scalar_parameters(params: SixDofParams) -> np.ndarray:
     c[KP_ROLL], c[KPP_ROLL] = params.roll_damping_n_m_s, params.roll_quadratic_kg_m2
     c[IZ_IY] = params.inertia_kg_m2[2] - params.inertia_kg_m2[1]
     c[WMB], c[BBG] = params.weight_n - params.buoyancy_n, params.restoring_moment_n_m
+    c[MRB] = params.mass_kg
+    c[IXRB], c[IYRB], c[IZRB] = params.inertia_kg_m2
     if params.depth_hold_m is not None:
         c[DS_ON], c[ZD], c[LOS] = 1.0, params.depth_hold_m, params.depth_lookahead_m
         c[KTH], c[KQ], c[DS_LIM] = params.pitch_gain, params.pitch_rate_gain, params.stern_limit_rad
@@ -654,44 +710,68 @@ def _plane_forces(c, u: float, a: float, b: float) -> tuple[float, float]:
 def scalar_accelerations(c, u: float, v: float, w: float, p: float, q: float, r: float,
                          sth: float, cth_sph: float, cth_cph: float, delta: float,
                          fx: float = 0.0, fy: float = 0.0, fz: float = 0.0,
-                         mx: float = 0.0, my: float = 0.0, mz: float = 0.0, depth: float = 0.0):
+                         mx: float = 0.0, my: float = 0.0, mz: float = 0.0, depth: float = 0.0,
+                         uo: float = 0.0, vo: float = 0.0, wo: float = 0.0):
     """nu' = (u', v', w', p', q', r') of (1), FRD, with float arithmetic only (numba-ready).
 
     ``c`` is :func:`scalar_parameters`; (sth, cth_sph, cth_cph) = (sin theta, cos theta sin
     phi, cos theta cos phi) is minus, plus, plus the third row of R_b^n (FRD to NED), i.e. the
     third row (R[6], R[7], R[8]) of MuJoCo's FLU-to-NWU ``xmat`` as it is (no angles, no
     singularity); (fx, ..., mz) the external force of (1) (N, N m, FRD); ``depth`` the CG's
-    depth z (m, NED), read by the depth hold only (:func:`stern_plane_angle`, theta = asin(sth)).
+    depth z (m, NED), read by the depth hold only (:func:`stern_plane_angle`, theta = asin(sth));
+    (uo, vo, wo) the waves' orbital velocity at the CG (m/s, FRD,
+    :func:`odrc.strip_theory.orbital_velocity`; 0 in calm water or with the paper's d).
+
+    Relative velocity (module docstring, "Relative velocity"): nu_w = nu - (uo, vo, wo, 0, 0, 0);
+    the hydrodynamic forces (Table 2 and its mirror, the fins, the resistance) are evaluated
+    at nu_w, the Coriolis force is C_RB(nu) nu + C_A(nu_w) nu_w.  With nu_orb = 0 the code
+    takes C(nu) nu of the whole M in one, as before, so that calm water is unchanged to the bit.
     The Coriolis force is written out: with p1 = (S11 u, S22 v + S26 r, S33 w + S35 q) and
     p2 = (S44 p, S35 w + S55 q, S26 v + S66 r), C(nu) nu = [omega x p1, v x p1 + omega x p2]
     (the cross products of :func:`coriolis_matrix`); the compensation of the terms Table 2
     contains is, for the sway and yaw rows, (S11 u r, (S22 - S11) u v + S26 u r), and for the
-    heave and pitch rows (-S11 u q, (S11 - S33) u w - S35 u q); the roll row of C(nu) nu less
-    C_A's is (Iz - Iy) q r.
+    heave and pitch rows (-S11 u q, (S11 - S33) u w - S35 u q), at nu_w; the roll row of
+    C(nu) nu less C_A's is (Iz - Iy) q r.
     """
     s11, s22, s26, s66, s33, s35, s55, s44 = c[S11], c[S22], c[S26], c[S66], c[S33], c[S35], c[S55], c[S44]
-    p1x, p1y, p1z = s11 * u, s22 * v + s26 * r, s33 * w + s35 * q
-    p2x, p2y, p2z = s44 * p, s35 * w + s55 * q, s26 * v + s66 * r
-    # C(nu) nu
-    cx = q * p1z - r * p1y
-    cy = r * p1x - p * p1z
-    cz = p * p1y - q * p1x
     ck = c[IZ_IY] * q * r                # C_RB's roll row; C_A's is compensated (body of revolution)
-    cm = w * p1x - u * p1z + r * p2x - p * p2z
-    cn = u * p1y - v * p1x + p * p2y - q * p2x
-    # hydrodynamic forces: Table 2 (sway-yaw) and its mirror (heave-pitch), with compensation
-    yh, nh = _plane_forces(c, u, v, r)
-    zh, mh_neg = _plane_forces(c, u, w, -q)
-    yh += s11 * u * r
-    nh += (s22 - s11) * u * v + s26 * u * r
-    zh += -s11 * u * q
-    mh = -mh_neg + (s11 - s33) * u * w - s35 * u * q
+    if uo == 0.0 and vo == 0.0 and wo == 0.0:
+        ur, vr, wr = u, v, w
+        # C(nu) nu of the whole M
+        p1x, p1y, p1z = s11 * u, s22 * v + s26 * r, s33 * w + s35 * q
+        p2x, p2y, p2z = s44 * p, s35 * w + s55 * q, s26 * v + s66 * r
+        cx = q * p1z - r * p1y
+        cy = r * p1x - p * p1z
+        cz = p * p1y - q * p1x
+        cm = w * p1x - u * p1z + r * p2x - p * p2z
+        cn = u * p1y - v * p1x + p * p2y - q * p2x
+    else:
+        ur, vr, wr = u - uo, v - vo, w - wo
+        # C_RB(nu) nu (M_RB diagonal, CG at the origin) + C_A(nu_w) nu_w (M_A = M - M_RB)
+        m, ix, iy, iz = c[MRB], c[IXRB], c[IYRB], c[IZRB]
+        a11, a22, a33 = s11 - m, s22 - m, s33 - m
+        a44, a55, a66 = s44 - ix, s55 - iy, s66 - iz
+        p1x, p1y, p1z = a11 * ur, a22 * vr + s26 * r, a33 * wr + s35 * q
+        p2x, p2y, p2z = a44 * p, s35 * wr + a55 * q, s26 * vr + a66 * r
+        cx = m * (q * w - r * v) + q * p1z - r * p1y
+        cy = m * (r * u - p * w) + r * p1x - p * p1z
+        cz = m * (p * v - q * u) + p * p1y - q * p1x
+        cm = (ix - iz) * r * p + wr * p1x - ur * p1z + r * p2x - p * p2z
+        cn = (iy - ix) * p * q + ur * p1y - vr * p1x + p * p2y - q * p2x
+    # hydrodynamic forces at nu_w: Table 2 (sway-yaw) and its mirror (heave-pitch), with compensation
+    yh, nh = _plane_forces(c, ur, vr, r)
+    zh, mh_neg = _plane_forces(c, ur, wr, -q)
+    yh += s11 * ur * r
+    nh += (s22 - s11) * ur * vr + s26 * ur * r
+    zh += -s11 * ur * q
+    mh = -mh_neg + (s11 - s33) * ur * wr - s35 * ur * q
     # restoring g(eta)
     wmb, bbg = c[WMB], c[BBG]
-    # control: thrust law and rudder
+    # control: thrust law (at the speed u the speed controller holds) and the fins (rudder,
+    # stern planes) at the flow speed ur
     thrust = c[THRUST_FF] + c[KU] * (c[U0_6] - u)
-    uu = u * u
-    X = thrust + c[XUU] * u * abs(u) - cx - wmb * sth + fx
+    uu = ur * ur
+    X = thrust + c[XUU] * ur * abs(ur) - cx - wmb * sth + fx
     Y = c[B1U] * uu * delta + yh - cy + wmb * cth_sph + fy
     sz = sm = 0.0
     if c[DS_ON] != 0.0:     # depth hold by the stern planes (stern_plane_angle)

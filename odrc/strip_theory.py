@@ -65,8 +65,25 @@ emerging section is not modelled).  Per strip, the force is
   distributed along the length like the volume, with the encounter acceleration, plus the
   Froude-Krylov force: (1 + k1) rho V_j a_x in a long wave at rest.
 
-Moments about the CG from the strip points r_j = (xi_j, 0, z_axis): K = -z_axis Y,
-M = z_axis X - sum xi_j f_z,j, N = sum xi_j f_y,j.  In a long wave (k L << 1) at rest,
+Moments about the CG.  The Froude-Krylov force is the buoyancy of the accelerating water
+and acts at the strip points r_j = (xi_j, 0, z_axis) (on a body of revolution the pressure
+passes through the axis; the centroid of the displaced volume, CB, is BG above the CG).  The
+diffraction force is applied at the CG's height, (xi_j, 0, 0): it is one half of the
+relative-acceleration force A (a_fluid - a_hull), whose other half, the hull's own added-mass
+reaction, the 6-DOF hull (:mod:`odrc.six_dof`) takes about the CG (M_A at the CG, no sway-roll
+or surge-pitch coupling); the two must act at the same point, or a hull that moves with the
+water would be heeled by BG A a_y (the roll excitation was (rho V + A) / rho V = 2 times too
+large).  Putting both at the CG instead of on the axis leaves out BG A (a_fluid - a_hull),
+second order for a hull that follows the water, and an inertia coupling A22 BG^2 = 1.5 kg m^2
+against Ix = 1249 kg m^2.  So with Y_FK, X_FK the Froude-Krylov parts,
+K = -z_axis Y_FK, M = z_axis X_FK - sum xi_j f_z,j, N = sum xi_j f_y,j.  A neutrally buoyant
+hull that follows a long beam wave then feels K = BG rho V a_y about its CG: the pendulum
+in an accelerating fluid, which heels quasi-statically to the apparent gravity,
+tan(phi) = a_y / g (tests/test_strip_theory.py, tests/test_plant_6dof.py).
+
+Orbital velocity (:func:`orbital_velocity`): the Airy velocity of the water at the CG, body
+FRD, with the same phases and depth functions; the 6-DOF hull's hydrodynamic (damping and
+lift) forces act on the velocity relative to it (Fossen 2021, ch. 10, relative velocity).  In a long wave (k L << 1) at rest,
 expanding the phase along the hull, sin(theta - k xi cos beta) ~ sin(theta) - k xi cos(beta)
 cos(theta), the yaw moment is the slender-body result
 
@@ -100,8 +117,9 @@ from .wave_kinematics import wave_number
  Z_AXIS,                        # body FRD z of the hull axis relative to the CG (m)
  X0, DX,                        # first strip midpoint xi_0 = -a + dx / 2 (m), strip length dx (m)
  K1,                            # axial added mass per unit of Froude-Krylov mass (Lamb's k1)
- ) = range(9)
-HEADER = K1 + 1
+ CA_RATIO,                      # C_a of the vertical (down) acceleration / C_a of the horizontal
+ ) = range(10)
+HEADER = CA_RATIO + 1
 #: per strip (NS rows): xi_j (m), rho V_j (kg), C_a rho V_j (kg)
 STRIP_COLUMNS = 3
 #: per component (NC rows): a omega (m/s), omega (rad/s), k (rad/m), eps (rad), 1 / (1 - exp(-2 k h))
@@ -115,7 +133,8 @@ def block_size(n_strips: int, n_components: int) -> int:
 
 def strip_parameters(spheroid: Spheroid, amplitudes_m, frequencies_rad_s, phases_rad, direction_rad: float,
                      water_depth_m: float, *, n_strips: int = 20, rho_kg_m3: float = RHO_SEAWATER_KG_M3,
-                     added_mass_coefficient: float = 1.0, z_axis_m: float = 0.0) -> np.ndarray:
+                     added_mass_coefficient: float = 1.0, z_axis_m: float = 0.0,
+                     vertical_added_mass_coefficient: float | None = None) -> np.ndarray:
     """The strip block of :func:`wave_loads` (layout: the offsets above; module docstring).
 
     Parameters
@@ -133,7 +152,13 @@ def strip_parameters(spheroid: Spheroid, amplitudes_m, frequencies_rad_s, phases
     n_strips : int
         Strips of equal length over [-a, a], 1..1000.
     added_mass_coefficient : float
-        C_a of the 2-D sections (1 for a circle).
+        C_a of the 2-D sections (1 for a circle), > 0.
+    vertical_added_mass_coefficient : float, optional
+        C_a for the vertical part of the fluid acceleration (default: ``added_mass_coefficient``).
+        The 6-DOF hull makes the diffraction mass its own added mass, sway A22 / rho V and heave
+        A33 / rho V (:func:`odrc.six_dof.diffraction_coefficients`), so that -M_A nu_orb' is
+        the diffraction force (relative-velocity form).  The split is by world direction
+        (horizontal along e, vertical), exact for a level hull.
     z_axis_m : float
         Body FRD z of the hull axis relative to the CG (m): 0 with the CG on the axis.
 
@@ -166,6 +191,10 @@ def strip_parameters(spheroid: Spheroid, amplitudes_m, frequencies_rad_s, phases
     out[DEPTH], out[Z_AXIS] = h, float(z_axis_m)
     out[X0], out[DX] = mid[0], dx
     out[K1] = lamb_coefficients(spheroid).k1
+    ca = check_range("added_mass_coefficient", added_mass_coefficient, 0.0, 10.0, low_open=True)
+    cv = ca if vertical_added_mass_coefficient is None else check_range(
+        "vertical_added_mass_coefficient", vertical_added_mass_coefficient, 0.0, 10.0)
+    out[CA_RATIO] = cv / ca
     out[HEADER:HEADER + STRIP_COLUMNS * ns] = np.column_stack(
         [mid, rho_kg_m3 * volume, added_mass_coefficient * rho_kg_m3 * volume]).ravel()
     out[HEADER + STRIP_COLUMNS * ns:] = np.column_stack(
@@ -207,6 +236,7 @@ def wave_loads(sb, o: int, t: float, s: float, R, depth: float, proj: float,
     ns, nc = int(sb[o + NS]), int(sb[o + NC])
     ex, ey = sb[o + COS_CHI], sb[o + SIN_CHI]
     h, zc, x0, dx, k1 = sb[o + DEPTH], sb[o + Z_AXIS], sb[o + X0], sb[o + DX], sb[o + K1]
+    cav = sb[o + CA_RATIO]
     r0, r1, r2, r3, r4, r5, r6, r7, r8 = R[0], R[1], R[2], R[3], R[4], R[5], R[6], R[7], R[8]
     # e in the body frame (projections of the body axes on e): cx along the axis
     cx = r0 * ex + r3 * ey
@@ -227,6 +257,7 @@ def wave_loads(sb, o: int, t: float, s: float, R, depth: float, proj: float,
     hs = o + HEADER                   # strip rows
     ws = hs + STRIP_COLUMNS * ns      # wave rows
     h0 = h1 = v0 = v1 = ah = av = 0.0
+    hf = vf = 0.0                     # the Froude-Krylov parts of h0 and v0 (acting on the axis)
     e = bb = qe = qb = 0.0
     for i in range(nc):
         b = ws + WAVE_COLUMNS * i
@@ -243,6 +274,7 @@ def wave_loads(sb, o: int, t: float, s: float, R, depth: float, proj: float,
             bb = math.exp(-2.0 * k * (h - z_first))
             qe = math.exp(-k * dz)
             qb = 1.0 / (qe * qe)
+        gf = vfi = 0.0
         for j in range(ns):
             row = hs + STRIP_COLUMNS * j
             xi, fk, am = sb[row], sb[row + 1], sb[row + 2]
@@ -254,27 +286,66 @@ def wave_loads(sb, o: int, t: float, s: float, R, depth: float, proj: float,
             g = aw * e * (1.0 + bb) * cinv * sn      # a omega F_h sin(theta_ij)
             hv = aw * e * (1.0 - bb) * cinv * c      # a omega F_v cos(theta_ij)
             wej = wep - kdp * xi
-            wt = fk * w + am * wej                   # transverse: rho V_j omega + m_j omega_e,ij
+            fkw, amw = fk * w, am * wej
+            wt = fkw + amw                           # transverse: rho V_j omega + m_j omega_e,ij
+            wv = fkw + amw * cav                     # the same for the vertical acceleration
             wa = fk * (w + k1 * wej)                 # axial: rho V_j (omega + k1 omega_e,ij)
             h0 -= g * wt
             h1 -= xi * g * wt
-            v0 += hv * wt
-            v1 += xi * hv * wt
+            v0 += hv * wv
+            v1 += xi * hv * wv
             ah -= g * wa
             av += hv * wa
+            gf += g * fk
+            vfi += hv * fk
             # next strip: angle addition and geometric steps of the depth functions
             c, sn = c * cd - sn * sd, sn * cd + c * sd
             if inside:
                 e *= qe
                 bb *= qb
+        hf -= gf * w
+        vf += vfi * w
     # forces: the acceleration along e (h) and down (v) rotated into the body frame
     X = cx * ah + r6 * av
     Y = cy * h0 + r7 * v0
     Z = cz * h0 + r8 * v0
     N = cy * h1 + r7 * v1
-    M = zc * X - (cz * h1 + r8 * v1)
-    K = -zc * Y
+    # moments: the Froude-Krylov force on the axis (z_axis), the diffraction force at the CG's
+    # height (module docstring)
+    M = zc * (cx * hf + r6 * vf) - (cz * h1 + r8 * v1)
+    K = -zc * (cy * hf + r7 * vf)
     return X, Y, Z, K, M, N
+
+
+def orbital_velocity(sb, o: int, t: float, s: float, R, depth: float):
+    """Velocity of the water at the CG due to the waves (u, v, w) (m/s, body FRD).
+
+    The Airy velocities of the module docstring, u = a omega F_h cos(theta) along e and
+    w = a omega F_v sin(theta) down, summed over the components at the CG's phase theta_i =
+    eps_i + omega_i t - k_i S and depth (clipped to [0, h] as in :func:`wave_loads`), rotated
+    into the body frame with R^T.  The 6-DOF hull's hydrodynamic forces act on the velocity
+    relative to this water, nu - nu_orb (:func:`odrc.six_dof.scalar_accelerations`).
+
+    Parameters are those of :func:`wave_loads` (``R`` body FRD -> NED, row-major; ``depth`` of
+    the CG, m).  Returns a tuple of 3 floats.
+    """
+    ns, nc = int(sb[o + NS]), int(sb[o + NC])
+    ex, ey, h = sb[o + COS_CHI], sb[o + SIN_CHI], sb[o + DEPTH]
+    z = 0.0 if depth < 0.0 else (h if depth > h else depth)
+    ws = o + HEADER + STRIP_COLUMNS * ns
+    ue = wd = 0.0
+    for i in range(nc):
+        b = ws + WAVE_COLUMNS * i
+        aw, w, k, eps, cinv = sb[b], sb[b + 1], sb[b + 2], sb[b + 3], sb[b + 4]
+        th = eps + w * t - k * s
+        e = math.exp(-k * z)
+        bb = math.exp(-2.0 * k * (h - z))
+        ue += aw * e * (1.0 + bb) * cinv * math.cos(th)
+        wd += aw * e * (1.0 - bb) * cinv * math.sin(th)
+    vn, ve = ex * ue, ey * ue
+    return (R[0] * vn + R[3] * ve + R[6] * wd,
+            R[1] * vn + R[4] * ve + R[7] * wd,
+            R[2] * vn + R[5] * ve + R[8] * wd)
 
 
 def rotation_ned(psi: float, theta: float = 0.0, phi: float = 0.0) -> tuple[float, ...]:
@@ -287,7 +358,8 @@ def rotation_ned(psi: float, theta: float = 0.0, phi: float = 0.0) -> tuple[floa
             -sth, cth * sph, cth * cph)
 
 
-def nominal_load_gains(sb, heading_rad: float, speed_m_s: float, depth_m: float, o: int = 0):
+def nominal_load_gains(sb, heading_rad: float, speed_m_s: float, depth_m: float, o: int = 0,
+                       relative_sway: tuple[float, float] | None = None):
     """Sway force and yaw moment of each component on a straight, level run, per unit phase.
 
     On the nominal run -- heading psi, surge u0 through still water, level hull, rates zero,
@@ -312,6 +384,13 @@ def nominal_load_gains(sb, heading_rad: float, speed_m_s: float, depth_m: float,
         Nominal surge speed u0 (m/s) relative to the water.
     depth_m : float
         Depth of the CG (m, down).
+    relative_sway : (Y_v, N_v), optional
+        The first column of A1(u0) of eq. (6) (N s/m, N s): the 6-DOF hull's Table 2 forces act
+        on the sway velocity relative to the wave's orbital velocity v_orb
+        (:func:`orbital_velocity`), so that on the nominal run the waves also force sway and
+        yaw with -(Y_v, N_v) v_orb (linear terms; the quadratic ones are of second order at
+        v = r = 0, and the Coriolis terms of the relative velocity cancel there,
+        :func:`odrc.six_dof.scalar_accelerations`).  Added per component when given (dof 6).
 
     Returns
     -------
@@ -331,5 +410,9 @@ def nominal_load_gains(sb, heading_rad: float, speed_m_s: float, depth_m: float,
         for col, phase in ((0, 0.0), (1, 0.5 * math.pi)):
             one[ws - o + 3] = phase                # eps: theta = eps at t = 0, S = 0
             _, Y, _, _, _, N = wave_loads(one, 0, 0.0, 0.0, R, depth_m, proj, 0.0, 0.0, 0.0)
+            if relative_sway is not None:
+                v_orb = orbital_velocity(one, 0, 0.0, 0.0, R, depth_m)[1]
+                Y -= relative_sway[0] * v_orb
+                N -= relative_sway[1] * v_orb
             out[col, i], out[2 + col, i] = Y, N
     return out[0], out[1], out[2], out[3]

@@ -24,7 +24,7 @@ from odrc.hull_geometry import neutral_spheroid
 from odrc.model import coefficient_model, printed_model
 from odrc.plant import Plant, PlantConfig, WaveConfig, kernel
 from odrc.plant.reference_6dof import reference_6dof
-from odrc.six_dof import natural_periods
+from odrc.six_dof import diffraction_coefficients, natural_periods
 from odrc.strip_theory import strip_parameters
 
 DEG = math.radians(1.0)
@@ -165,8 +165,10 @@ def compare_with_reference(cfg, logic, t_end=100.0, strip=False):
     block = None
     if strip:
         wv = cfg.wave
+        ca, cv = diffraction_coefficients(params)
         block = strip_parameters(neutral_spheroid(), wv.amplitudes_m, wv.frequencies_rad_s, wv.phases_rad,
-                                 wv.direction_rad, cfg.seabed_depth_m, n_strips=wv.strips, z_axis_m=-BG)
+                                 wv.direction_rad, cfg.seabed_depth_m, n_strips=wv.strips, z_axis_m=-BG,
+                                 added_mass_coefficient=ca, vertical_added_mass_coefficient=cv)
     ref = reference_6dof(params, log["t"], rudder, eta0=(0.0, 0.0, cfg.start_depth_m, 0.0, 0.0, cfg.psi0_rad),
                          nu0=(cfg.speed_m_s, cfg.v0_m_s, 0.0, 0.0, 0.0, cfg.r0_rad_s), strip_block=block)
     got = np.column_stack([log[k] for k in ("x", "y", "z", "roll", "pitch", "psi_unwrapped")])
@@ -195,8 +197,9 @@ def test_mujoco_6dof_matches_reference_rudder_series():
 
 def test_mujoco_6dof_matches_reference_strip_sea():
     """Strip-theory load (1 m and 0.6 m components from 40 deg, encounter following the hull,
-    20 strips, axis BG above the CG), zigzag, 100 s; roll, pitch and heave moved (measured:
-    psi 2.2e-7 rad, roll 4.3e-8 rad, pitch 2.5e-8 rad, u 3.3e-7 m/s, z 5.8e-7 m, y 1.1e-5 m)."""
+    20 strips, axis BG above the CG; hydrodynamic forces on the velocity relative to the
+    orbital velocity in both), zigzag, 100 s; roll, pitch and heave moved (measured: psi
+    1.2e-7 rad, roll 1.0e-8 rad, pitch 1.0e-8 rad, u 7.8e-8 m/s, z 2.3e-7 m, y 2.7e-6 m)."""
     cfg = six_cfg(wave=strip_wave())
     log, ref, err_eta, err_nu, S = compare_with_reference(cfg, zigzag(10 * DEG, -1.0), strip=True)
     print("strip sea: max errors eta", err_eta, "nu", err_nu)
@@ -263,9 +266,12 @@ def test_free_decay_periods():
 def test_beam_sea_4m_roll_pitch_heave_in_the_log(tmp_path):
     """H1/3 = 4 m, waves 90 deg to the heading, 30 components, strip load, dof 6, 600 s with
     the PID controller: roll, pitch and heave in log.csv, non-zero and bounded; roll's zero
-    up-crossing period within 25 % of the damped natural period (measured: significant
-    amplitudes roll 0.214 rad, pitch 0.078 rad, heave 2.55 m; up-crossing period 7.69 s
-    against 6.38 s; the roll spectrum peaks at the excitation's 0.69 rad/s)."""
+    up-crossing period within 25 % of the damped natural period (measured with the relative
+    velocity, the diffraction force at the CG and the hull's added mass as the diffraction mass:
+    significant amplitudes roll 0.117 rad, pitch 0.025 rad, heave 1.69 m, mean depth 8.38 m
+    from 5 m; up-crossing period 7.69 s against
+    6.38 s; the roll spectrum peaks at the excitation's 0.69 rad/s; before: roll 0.214 rad,
+    pitch 0.078 rad, heave 2.55 m, mean depth 5.9 m)."""
     from scipy.signal import welch
     from odrc.runner import run_scenario
     from odrc.scenario import load_scenario
@@ -365,3 +371,85 @@ def test_gyro_sees_the_wave_induced_roll_rate():
     # the accelerometer feels the wave-induced sway and heave accelerations
     assert np.max(np.abs(acc - want)) < 1e-9
     assert np.std(acc[:, 1]) > 1e-2 and np.std(acc[:, 2]) > 1e-2
+
+
+# -- the hull in the moving water: relative velocity and the roll excitation -------------------
+
+def test_hull_at_rest_follows_a_long_beam_wave_and_heels_to_the_apparent_gravity():
+    """A neutrally buoyant hull at rest (speed 0) in a long beam wave (omega 0.3 rad/s, a = 1 m,
+    k L = 0.09): it sways with the water (its sway velocity's amplitude is (T^-1)_11 T11 = 0.937
+    times the orbital velocity's, within 2 %: the diffraction mass is its added mass, the
+    sway-yaw coupling of T is not in the strip load), and it rolls as the pendulum in an accelerating fluid, the
+    oscillator (Ix + A44) phi'' - K_p phi' + B BG phi = BG rho V a_y driven by the
+    Froude-Krylov force at CB alone: amplitude (rho V a_y / B) / |1 - r^2 + 2 i zeta r| within 3 %
+    (quasi-statically tan(phi) = a_y / g).  With the diffraction force also on the axis
+    (before), the roll was (rho V + A) / rho V times that."""
+    from odrc import wave_kinematics as wk
+    from odrc.plant import load_model
+    w, a = 0.3, 1.0
+    cfg = six_cfg(speed_m_s=0.0, wave=WaveConfig((w,), (0.0,), (0.5 * math.pi,), direction_rad=math.pi / 2,
+                                                   encounter="follow", amplitudes_m=(a,), load="strip"))
+    params = kernel.six_dof_hull(cfg, load_model(cfg))
+    t, roll, v, vo = [], [], [], []
+    with Plant(cfg) as plant:
+        st = plant._hydro.state
+        for _ in range(3000):              # 120 s
+            plant.step(0.0, 10)
+            me = plant.measurement()
+            t.append(me.t)
+            roll.append(me.roll)
+            v.append(me.v)
+            vo.append(st[kernel.ORB_V])
+    t, roll, v, vo = map(np.array, (t, roll, v, vo))
+    keep = t > 60.0                        # the start's transient (zeta = 0.3, 6 s period) has decayed
+
+    def amplitude(x):
+        A = np.column_stack([np.cos(w * t[keep]), np.sin(w * t[keep]), np.ones(keep.sum())])
+        c = np.linalg.lstsq(A, x[keep], rcond=None)[0]
+        return math.hypot(c[0], c[1])
+
+    h, z = cfg.seabed_depth_m, cfg.start_depth_m
+    k = float(wk.wave_number(w, h))
+    a_y = w * w * a * math.cosh(k * (h - z)) / math.sinh(k * h)
+    rho_v = neutral_spheroid().volume_m3 * 1025.0
+    wn = math.sqrt(params.restoring_moment_n_m / params.mass_matrix[3, 3])
+    r, zeta = w / wn, params.roll_damping_ratio
+    want = (rho_v * a_y / params.buoyancy_n) / abs(complex(1 - r * r, 2 * zeta * r))
+    got = amplitude(roll)
+    print(f"long beam wave at rest: roll amplitude {got:.5g} rad, predicted {want:.5g} (quasi-static a_y / g "
+          f"= {a_y / 9.81:.5g}); sway velocity amplitude {amplitude(v):.5g}, orbital {amplitude(vo):.5g} m/s")
+    assert got == pytest.approx(want, rel=0.03)
+    # the sway: the diffraction mass is the hull's sway added mass (diffraction_coefficients),
+    # so the water's force is (rho V + A22) a_y = T11 a_y; T couples sway and yaw (Table 2's
+    # Y_rdot, N_vdot), which the strip load (N = 0 in a beam sea) does not carry, so the hull
+    # sways (T^-1)_11 T11 = 0.937 times the water (open, docs/six-dof.md "Known limits")
+    follow = params.mass_matrix_inv[1, 1] * params.mass_matrix[1, 1]
+    assert amplitude(v) == pytest.approx(follow * amplitude(vo), rel=0.02)
+    assert follow == pytest.approx(0.937, abs=1e-3)
+    # at the start depth; the hull heaves with the water (~1 m), so within 5 %
+    assert amplitude(vo) == pytest.approx(a * w * math.cosh(k * (h - z)) / math.sinh(k * h), rel=0.05)
+    assert rho_v == pytest.approx(params.mass_kg, rel=1e-9)       # neutrally buoyant
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="open: the 6-DOF hull still heaves and pitches down to the seabed in "
+                   "`shallow` (measured minimum keel clearance -0.002 m in 300 s); docs/six-dof.md, Known limits")
+def test_shallow_never_touches_the_seabed(tmp_path):
+    """`shallow` (seabed 5 m, start 4 m, 2 m sea, strip load, dof 6), 300 s with ODRC: the lowest
+    point of the collision capsule (radius 0.6 m, axis +-2.26 m, mjcf/auv.xml), at depth
+    z + 2.26 |sin theta| + 0.6, stays above the seabed at every logged sample."""
+    from odrc.runner import run_scenario
+    from odrc.scenario import load_scenario
+    sc = load_scenario("shallow").with_overrides({"run": {"duration_s": 300.0}})
+    assert sc.dof == 6
+    res = run_scenario(sc, controller="odrc", out_dir=tmp_path, plots=False, progress=False)
+    assert res.status == "completed", res.message
+    with open(res.log_path) as f:
+        rows = list(csv.DictReader(f))
+    z = np.array([float(r["z"]) for r in rows])
+    pitch = np.array([float(r["pitch"]) for r in rows])
+    keel = z + 2.26 * np.abs(np.sin(pitch)) + 0.6
+    clearance = 5.0 - keel
+    print(f"shallow 300 s: minimum keel clearance {clearance.min():.4g} m, depth {z.min():.4g} .. {z.max():.4g} m "
+          f"(mean {z.mean():.4g}), max |pitch| {np.max(np.abs(pitch)):.4g} rad")
+    assert clearance.min() > 0.0

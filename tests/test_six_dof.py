@@ -151,6 +151,42 @@ def test_scalar_form_equals_the_matrix_form(params):
             np.testing.assert_allclose(got, ref, rtol=1e-10, atol=1e-13 * np.abs(ref).max())
 
 
+def test_scalar_form_with_the_orbital_velocity_equals_the_matrix_form(params):
+    """Relative velocity: scalar form against body_accelerations(..., nu_orb) (rel 1e-10), with
+    the depth hold on; a zero orbital velocity gives the still-water bits exactly."""
+    rng = np.random.default_rng(5)
+    held = six_dof_params(depth_hold_m=4.0)
+    for prm in (params, held, six_dof_params(reading="squares", bg_m=0.05, net_buoyancy_n=200.0)):
+        c = scalar_parameters(prm)
+        for _ in range(50):
+            eta = np.concatenate([rng.normal(size=3) + [0, 0, 4], rng.uniform(-0.5, 0.5, 3)])
+            nu = rng.normal(size=6) * np.array([1, 0.5, 0.5, 0.2, 0.1, 0.1]) + np.array([2, 0, 0, 0, 0, 0])
+            orb = rng.normal(size=3) * 0.7
+            delta, tau = rng.uniform(-0.4, 0.4), rng.normal(size=6) * 300.0
+            ref = body_accelerations(prm, eta, nu, delta, tau, orb)
+            phi, th = eta[3], eta[4]
+            row = (math.sin(th), math.cos(th) * math.sin(phi), math.cos(th) * math.cos(phi))
+            got = scalar_accelerations(c, *nu, *row, delta, *tau, eta[2], *orb)
+            np.testing.assert_allclose(got, ref, rtol=1e-10, atol=1e-13 * np.abs(ref).max())
+            calm = scalar_accelerations(c, *nu, *row, delta, *tau, eta[2])
+            assert np.array_equal(scalar_accelerations(c, *nu, *row, delta, *tau, eta[2], 0.0, 0.0, 0.0), calm)
+            assert not np.allclose(got, calm)
+
+
+def test_hull_moving_with_the_water_feels_only_rigid_body_forces(params):
+    """nu = nu_orb (the hull moves with the water, no rates, level, no rudder, no load): the
+    hydrodynamic forces vanish, so M nu' = tau_thrust - C_RB(nu) nu = thrust along x; the
+    still-water evaluation at that nu would instead damp the motion."""
+    orb = np.array([0.3, 0.8, -0.6])
+    nu = np.concatenate([orb, np.zeros(3)])
+    eta = np.zeros(6)
+    got = body_accelerations(params, eta, nu, 0.0, None, orb)
+    want = params.mass_matrix_inv @ np.array([thrust_law(params, orb[0]), 0, 0, 0, 0, 0])
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+    still = body_accelerations(params, eta, nu, 0.0)
+    assert still[1] < -1e-3 and still[2] > 1e-3           # damping against v > 0 and w < 0
+
+
 def test_straight_run_at_u0_is_an_equilibrium(params):
     dot = six_dof_derivative(params, 0.0, straight_run_state(params), 0.0)
     np.testing.assert_allclose(dot, [params.speed_m_s] + [0.0] * 11, atol=1e-12)

@@ -16,7 +16,7 @@ from odrc import wave_kinematics as wk
 from odrc.errors import ConfigError
 from odrc.hull_geometry import lamb_coefficients, neutral_spheroid
 from odrc.model import GRAVITY_M_S2, RHO_SEAWATER_KG_M3, coefficient_model, printed_model
-from odrc.strip_theory import rotation_ned, strip_parameters, wave_loads
+from odrc.strip_theory import nominal_load_gains, orbital_velocity, rotation_ned, strip_parameters, wave_loads
 from odrc.waves import froude_krylov_gains
 
 HULL = neutral_spheroid()
@@ -74,6 +74,90 @@ def test_one_strip_load_is_the_fluid_acceleration_of_the_potential(pose):
     want = RHO * V * np.array([1.0 + k1, 2.0, 2.0]) * acc_body
     np.testing.assert_allclose(got[:3], want, rtol=1e-5, atol=1e-5 * np.abs(want).max())
     assert got[3] == 0.0 and abs(got[5]) < 1e-9 * np.abs(want).max()   # one strip at the CG
+
+
+@pytest.mark.parametrize("pose", [(0.0, 0.0, 0.0), (0.6, 0.2, -0.3), (-2.5, -0.1, 0.4)])
+def test_orbital_velocity_is_the_gradient_of_the_potential(pose):
+    """orbital_velocity at the CG = R^T grad(phi) there, differentiated numerically (rel 1e-6),
+    two components summed; depths outside the water column are clipped like wave_loads'."""
+    comps = ((0.7, 0.8, 0.3), (0.4, 1.3, 2.0))
+    h, chi, depth, t, S = 8.0, 1.1, 4.0, 2.1, 0.0
+    block = strip_parameters(HULL, [c[0] for c in comps], [c[1] for c in comps], [c[2] for c in comps], chi, h)
+    R = rotation_ned(*pose)
+    got = np.array(orbital_velocity(block.tolist(), 0, t, S, R, depth))
+    d = 1e-4
+    vel = np.zeros(3)
+    for a, w, eps in comps:
+        k = float(wk.wave_number(w, h))
+        f = lambda n, e, z: potential(a, w, k, h, eps, chi, t, n, e, z)  # noqa: E731
+        vel += [(f(d, 0, depth) - f(-d, 0, depth)) / (2 * d), (f(0, d, depth) - f(0, -d, depth)) / (2 * d),
+                (f(0, 0, depth + d) - f(0, 0, depth - d)) / (2 * d)]
+    want = np.array(R).reshape(3, 3).T @ vel
+    np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-8)
+    above = np.array(orbital_velocity(block.tolist(), 0, t, S, R, -1.0))
+    assert np.array_equal(above, np.array(orbital_velocity(block.tolist(), 0, t, S, R, 0.0)))
+
+
+def test_long_beam_wave_heels_the_hull_with_the_froude_krylov_force_only():
+    """The CG BG below the axis, at rest in a long beam wave (k L = 0.09): Y = (rho V + A) a_y
+    (Taylor), but the roll moment about the CG is BG rho V a_y, the buoyancy of the accelerating
+    water acting at CB (the pendulum in an accelerating fluid: tan(phi) = a_y / g), not
+    BG (rho V + A) a_y: the diffraction force acts at the CG, where the hull's own added-mass
+    reaction (M_A about the CG) acts; a hull that follows the water feels them cancel there.
+    Likewise the lever's part of the pitch moment in a head wave: -BG rho V a_x."""
+    bg, w, a, h = 0.02, 0.3, 1.0, 40.0
+    k = float(wk.wave_number(w, h))
+    assert k * HULL.length_m < 0.1
+    for chi, axis in ((math.pi / 2, 1), (0.0, 0)):
+        block = strip_parameters(HULL, [a], [w], [0.0], chi, h, z_axis_m=-bg)
+        t = -0.5 * math.pi / w                              # sin(theta) = -1: a = +omega^2 a F_h along e
+        f = loads(block, t=t)
+        fh = math.cosh(k * (h - 5.0)) / math.sinh(k * h)
+        acc = w * w * a * fh                                # the fluid's acceleration at the CG (to O(k BG))
+        mass = RHO * V * (2.0 if axis == 1 else 1.0 + lamb_coefficients(HULL).k1)
+        assert f[axis] == pytest.approx(mass * acc, rel=2e-3)
+        f0 = loads(strip_parameters(HULL, [a], [w], [0.0], chi, h, z_axis_m=0.0), t=t)
+        moment = f[3] if axis == 1 else -(f[4] - f0[4])   # pitch: the lever's part of M
+        assert moment == pytest.approx(bg * RHO * V * acc, rel=2e-3)
+        if axis == 1:   # roll: exactly the Froude-Krylov part of Y times BG
+            assert moment == pytest.approx(bg * f[axis] * RHO * V / mass, rel=1e-9)
+        old_moment = bg * f[axis]                           # the whole load on the axis, as before
+        assert old_moment / moment == pytest.approx(mass / (RHO * V), rel=2e-3)
+
+
+def test_nominal_gains_add_the_relative_sway_forcing():
+    """relative_sway = (Y_v, N_v) adds -(Y_v, N_v) v_orb per component (cos and sin parts) to
+    the gains, v_orb from orbital_velocity on the nominal run."""
+    w = np.array([0.5, 0.9, 1.4])
+    block = strip_parameters(HULL, [0.5, 0.8, 0.3], w, [0.1, 0.2, 0.3], math.radians(70), 30.0, z_axis_m=-0.02)
+    base = np.array(nominal_load_gains(block, 0.2, 2.0, 5.0))
+    yv, nv = -3000.0, 500.0
+    rel = np.array(nominal_load_gains(block, 0.2, 2.0, 5.0, relative_sway=(yv, nv)))
+    R = rotation_ned(0.2)
+    for i in range(3):
+        one = strip_parameters(HULL, [[0.5, 0.8, 0.3][i]], w[i:i + 1], [0.0], math.radians(70), 30.0, z_axis_m=-0.02)
+        vc = orbital_velocity(one.tolist(), 0, 0.0, 0.0, R, 5.0)[1]
+        one[-2] = 0.5 * math.pi                             # eps of the single component
+        vs = orbital_velocity(one.tolist(), 0, 0.0, 0.0, R, 5.0)[1]
+        np.testing.assert_allclose(rel[:, i] - base[:, i], [-yv * vc, -yv * vs, -nv * vc, -nv * vs], rtol=1e-12, atol=1e-9)
+    assert np.all(np.abs(rel - base)[0] > 1.0)
+
+
+def test_horizontal_and_vertical_added_mass_coefficients():
+    """A level one-strip hull at rest: Y = rho V (1 + C_a) a_y and Z = rho V (1 + C_a,v) a_z with
+    the two coefficients of strip_parameters (the 6-DOF hull's A22 / rho V and A33 / rho V);
+    the default C_a,v = C_a gives the same bits as C_a,v given equal to C_a."""
+    a, w, h, chi, t = 0.7, 0.8, 8.0, math.pi / 2, 2.1
+    plain = loads(strip_parameters(HULL, [a], [w], [0.3], chi, h, n_strips=1), t=t)
+    split = loads(strip_parameters(HULL, [a], [w], [0.3], chi, h, n_strips=1, added_mass_coefficient=0.5,
+                                   vertical_added_mass_coefficient=0.8), t=t)
+    assert split[1] == pytest.approx(plain[1] * 1.5 / 2.0, rel=1e-12)
+    assert split[2] == pytest.approx(plain[2] * 1.8 / 2.0, rel=1e-12)
+    same = loads(strip_parameters(HULL, [a], [w], [0.3], chi, h, added_mass_coefficient=1.0,
+                                  vertical_added_mass_coefficient=1.0), t=t, theta=0.2, phi=0.1)
+    assert np.array_equal(same, loads(strip_parameters(HULL, [a], [w], [0.3], chi, h), t=t, theta=0.2, phi=0.1))
+    with pytest.raises(ConfigError, match="^added_mass_coefficient"):
+        strip_parameters(HULL, [a], [w], [0.3], chi, h, added_mass_coefficient=0.0)
 
 
 def test_long_wave_beam_force_is_todays_froude_krylov_gain():
@@ -199,7 +283,8 @@ def test_compiled_wave_loads_equal_python_bit_for_bit():
     outside the water column (clipped depths), 10 components and 20 strips."""
     from odrc.plant import fastpath
 
-    wl = fastpath.jit_kernel()["wave_loads"]
+    jk = fastpath.jit_kernel()
+    wl, ov = jk["wave_loads"], jk["orbital_velocity"]
     rng = np.random.default_rng(3)
     w = np.linspace(0.4, 1.8, 10)
     block = strip_parameters(HULL, rng.uniform(0.1, 1.0, 10), w, rng.uniform(0, 6, 10), 0.6, 6.0,
@@ -211,6 +296,9 @@ def test_compiled_wave_loads_equal_python_bit_for_bit():
                 float(rng.normal(0, 2)), *rng.normal(0, 0.3, 3).tolist())
         a = np.array(wave_loads(lst, 0, *args))
         b = np.array(wl(block, 0, *args))
+        assert a.tobytes() == b.tobytes(), a - b
+        a = np.array(orbital_velocity(lst, 0, *args[:4]))
+        b = np.array(ov(block, 0, *args[:4]))
         assert a.tobytes() == b.tobytes(), a - b
 
 

@@ -53,7 +53,10 @@ Six degrees of freedom (``PlantConfig.dof = 6``, ``pa[DOF6] = 1``): step 2 is in
 Table 2 at the actual speed, its heave-pitch mirror, Lamb's added mass, restoring from the
 weight and the buoyancy BG above the CG, read from the MJCF site "buoyancy", the stern
 planes' depth hold) with the wave load on all six degrees of freedom (:func:`six_dof_qacc`);
-step 3 is the same.
+in load mode "strip" its hydrodynamic forces act on the velocity relative to the waves'
+orbital velocity at the CG (:func:`strip_flow`, :func:`odrc.strip_theory.orbital_velocity`;
+the relative-velocity form of :mod:`odrc.six_dof`); step 3 is the same.  The planar plant
+(dof 3) keeps the velocity relative to the current only.
 
 The callback applies it as a force (:mod:`odrc.plant.hydro`).  Because the relative-velocity
 equation with the full mass matrix is exact for a neutrally buoyant body in an accelerating
@@ -75,8 +78,9 @@ import numpy as np
 from ..hull_geometry import neutral_spheroid
 from ..errors import ConfigError
 from ..model import coefficient_matrices, default_yaw_inertia
-from ..six_dof import N_SCALAR, SixDofParams, scalar_accelerations, scalar_parameters, six_dof_params
-from ..strip_theory import strip_parameters, wave_loads
+from ..six_dof import (N_SCALAR, SixDofParams, diffraction_coefficients, scalar_accelerations, scalar_parameters,
+                       six_dof_params)
+from ..strip_theory import orbital_velocity, strip_parameters, wave_loads
 from ..wave_kinematics import wave_number
 from .config import PlantConfig
 
@@ -110,7 +114,8 @@ WAVES = STAGE_C + 4             # N rows of 4: gain, eps, omega, kappa; then the
 PROJ = NCUR + 1                 # 4, P = V_rel . e_wave at each stage of the step (m/s)
 LOAD_X = PROJ + 4               # 6, the strip load (X, Y, Z, K, M, N) at the last evaluation,
 LOAD_Y, LOAD_Z, LOAD_K, LOAD_M, LOAD_N = range(LOAD_X + 1, LOAD_X + 6)  # N, N m, body FRD, about the CG
-NSTATE = LOAD_X + 6
+ORB_U, ORB_V, ORB_W = range(LOAD_X + 6, LOAD_X + 9)   # dof 6, strip: the waves' orbital velocity at
+NSTATE = ORB_W + 1                                    # the CG at the last evaluation (m/s, body FRD)
 TWO_PI = 2.0 * math.pi
 
 #: Butcher tableaux (c, a, b) of MuJoCo's integrators (RK4_A, RK4_B of engine_forward.c)
@@ -171,8 +176,9 @@ def parameters(config: PlantConfig, model: mujoco.MjModel) -> np.ndarray:
     (:func:`odrc.wave_kinematics.wave_number`), and omega_i the wave frequency for "follow";
     kappa_i = 0 and omega_i = omega_e,i otherwise.  Load mode "strip": the strip block of
     :func:`odrc.strip_theory.strip_parameters` for the hull's spheroid
-    (:func:`odrc.hull_geometry.neutral_spheroid`), its axis through the CG (z_axis = 0) for
-    dof 3 and BG above the CG (z_axis = -BG, FRD) for dof 6.  dof 6: then
+    (:func:`odrc.hull_geometry.neutral_spheroid`), its axis through the CG (z_axis = 0) and the
+    2-D circle's C_a = 1 for dof 3, BG above the CG (z_axis = -BG, FRD) and the hull's own added
+    mass as the diffraction mass (:func:`odrc.six_dof.diffraction_coefficients`) for dof 6.  dof 6: then
     :func:`odrc.six_dof.scalar_parameters` of :func:`six_dof_hull` at ``pa[SIX_AT]``.
     """
     if (model.nv, model.nq, model.nu, model.na) != (7, 8, 1, 1):
@@ -217,9 +223,11 @@ def parameters(config: PlantConfig, model: mujoco.MjModel) -> np.ndarray:
     if wv.load == "strip":
         pa[LOAD], pa[STRIP_AT] = 1.0, pa.size
         pa[TI11:TI22 + 1] = np.linalg.inv(sm.T).ravel()
+        ca, cv = diffraction_coefficients(hull) if six else (1.0, None)
         blocks.append(strip_parameters(neutral_spheroid(), wv.amplitudes_m, w, wv.phases_rad, wv.direction_rad,
                                        config.seabed_depth_m, n_strips=wv.strips,
-                                       z_axis_m=-hull.bg_m if six else 0.0))
+                                       z_axis_m=-hull.bg_m if six else 0.0, added_mass_coefficient=ca,
+                                       vertical_added_mass_coefficient=cv))
     if six:
         pa[DOF6], pa[SIX_AT] = 1.0, sum(blk.size for blk in blocks)
         blocks.append(scalar_parameters(hull))
@@ -388,6 +396,18 @@ def strip_load(pa, st, stage: int, t: float, proj: float, R: Sequence[float], ve
     return fx, fy, fz, mk, mm, mn
 
 
+def strip_flow(pa, st, stage: int, t: float, proj: float, R: Sequence[float], vel, qpos):
+    """dof 6, load mode "strip": :func:`strip_load` and the waves' orbital velocity at the CG
+    (:func:`odrc.strip_theory.orbital_velocity`, body FRD, stored in ``st[ORB_U:ORB_W + 1]``)
+    at the same phases.  Returns (X, Y, Z, K, M, N, u_orb, v_orb, w_orb)."""
+    fx, fy, fz, mk, mm, mn = strip_load(pa, st, stage, t, proj, R, vel, qpos)
+    s = stage_integral(pa, st, stage, proj)
+    rn = (R[0], -R[1], -R[2], -R[3], R[4], R[5], -R[6], R[7], R[8])
+    uo, vo, wo = orbital_velocity(pa, int(pa[STRIP_AT]), t, s, rn, -qpos[2])
+    st[ORB_U], st[ORB_V], st[ORB_W] = uo, vo, wo
+    return fx, fy, fz, mk, mm, mn, uo, vo, wo
+
+
 def hull_accelerations(pa, R: Sequence[float], ur: float, vr: float, wr: float, p: float, q: float,
                        rr: float, vdot: float, rdot: float, sn: float, se: float):
     """qacc_des (7 values, MuJoCo coordinates; steps 2-3 of the module's description) from the
@@ -407,19 +427,20 @@ def hull_accelerations(pa, R: Sequence[float], ur: float, vr: float, wr: float, 
 
 def six_dof_qacc(pa, R: Sequence[float], ur: float, vr: float, wr: float, p: float, q: float, rr: float,
                  delta: float, depth: float, sn: float, se: float, fx: float, fy: float, fz: float,
-                 mk: float, mm: float, mn: float):
+                 mk: float, mm: float, mn: float, uo: float = 0.0, vo: float = 0.0, wo: float = 0.0):
     """qacc_des (7 values) of the 6-DOF hull (``pa[DOF6] = 1``): nu' of
     :func:`odrc.six_dof.scalar_accelerations` (eq. (1) of :mod:`odrc.six_dof`, FRD) for the
     FLU relative velocity (ur, vr, wr) and rates (p, q, rr), rudder delta, CG depth (m, for
     the depth hold) and the external
-    load (fx .. mn; FRD, about the CG), converted as in :func:`hull_accelerations`:
+    load (fx .. mn; FRD, about the CG) and the waves' orbital velocity (uo, vo, wo; FRD, at the
+    CG: the hydrodynamic forces act on the velocity relative to it), converted as in :func:`hull_accelerations`:
     nu_r' (FLU) = (u', -v', -w'), V' = R (nu_r' + omega x nu_r) + v_c', angular (p', -q', -r').
     The attitude enters through the third row of R as it is: (sin theta, cos theta sin phi,
     cos theta cos phi) = (R[6], R[7], R[8]).  Gravity and buoyancy are both in (1) (MuJoCo's
     own gravity is cancelled by qfrc_bias)."""
     o = int(pa[SIX_AT])
     ud, vd, wd, pd, qd, rd = scalar_accelerations(pa[o:o + N_SCALAR], ur, -vr, -wr, p, -q, -rr, R[6], R[7], R[8],
-                                                  delta, fx, fy, fz, mk, mm, mn, depth)
+                                                  delta, fx, fy, fz, mk, mm, mn, depth, uo, vo, wo)
     ax = ud + q * wr - rr * vr
     ay = -vd + rr * ur - p * wr
     az = -wd + p * vr - q * ur
@@ -453,16 +474,17 @@ def evaluate(pa, st, waves, R: Sequence[float], vel: Sequence[float], qpos, act,
     proj = encounter_projection(pa, wx, wy)
     if pa[DOF6] != 0.0:
         if pa[LOAD] != 0.0:
-            fx, fy, fz, mk, mm, fn = strip_load(pa, st, stage, t, proj, R, vel, qpos)
+            fx, fy, fz, mk, mm, fn, uo, vo, wo = strip_flow(pa, st, stage, t, proj, R, vel, qpos)
             dd = fy
         else:
             dd = wave_disturbance(pa, st, stage, t, proj, waves)
             fx = fz = mk = mm = 0.0
             fy = fn = dd            # the paper's d: (0, d, 0, 0, 0, d), D = T^-1 [1 1]^T
+            uo = vo = wo = 0.0      # no wave kinematics: still water
         end_evaluation(pa, st, stage, currents)
         st[D] = dd
         return six_dof_qacc(pa, R, ur, vr, wr, vel[3], vel[4], vel[5], qpos[int(pa[IQ])], -qpos[2], sn, se,
-                            fx, fy, fz, mk, mm, fn)
+                            fx, fy, fz, mk, mm, fn, uo, vo, wo)
     if pa[LOAD] != 0.0:
         fx, fy, fz, mk, mm, fn = strip_load(pa, st, stage, t, proj, R, vel, qpos)
         dd = fy

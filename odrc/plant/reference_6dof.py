@@ -16,7 +16,9 @@ Strip-theory wave loads (``strip_block``): the load of :func:`odrc.strip_theory.
 degrees of freedom) at the reference's own state: rotation from the Euler angles
 (:func:`odrc.six_dof.rotation_matrix`), depth z, rates (p, q, r), and S, the displacement
 along the propagation direction relative to the water, integrated as a 13th state
-S' = V_rel . e (V_rel = the horizontal part of J(eta) nu: no current).
+S' = V_rel . e (V_rel = the horizontal part of J(eta) nu: no current); and the hydrodynamic
+forces act on the velocity relative to the waves' orbital velocity at the CG
+(:func:`odrc.strip_theory.orbital_velocity` at the same state, the matrix form's ``nu_orb``).
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ from scipy.integrate import solve_ivp
 
 from ..errors import SimulationError
 from ..six_dof import SixDofParams, rotation_matrix, six_dof_derivative, straight_run_state
-from ..strip_theory import COS_CHI, SIN_CHI, wave_loads
+from ..strip_theory import COS_CHI, SIN_CHI, orbital_velocity, wave_loads
 
 ExternalLoad = Callable[[float, np.ndarray, np.ndarray], Sequence[float]]
 
@@ -55,6 +57,13 @@ def strip_load_at(block: Sequence[float], t: float, S: float, eta: np.ndarray, n
                                float(nu[3]), float(nu[4]), float(nu[5])))
 
 
+def orbital_velocity_at(block: Sequence[float], t: float, S: float, eta: np.ndarray) -> np.ndarray:
+    """The waves' orbital velocity (3,) at the CG (m/s, body FRD) at pose ``eta`` and
+    displacement S (:func:`odrc.strip_theory.orbital_velocity`)."""
+    R = rotation_matrix(float(eta[3]), float(eta[4]), float(eta[5]))
+    return np.array(orbital_velocity(block, 0, t, S, R.ravel().tolist(), float(eta[2])))
+
+
 def reference_6dof(params: SixDofParams, t_grid: np.ndarray, rudder_of_t: Callable[[float], float], *,
                    eta0: Sequence[float] | None = None, nu0: Sequence[float] | None = None,
                    tau_ext: ExternalLoad | None = None, strip_block: Sequence[float] | None = None,
@@ -77,7 +86,8 @@ def reference_6dof(params: SixDofParams, t_grid: np.ndarray, rudder_of_t: Callab
     strip_block : float sequence, optional
         A block of :func:`odrc.strip_theory.strip_parameters` (built with z_axis_m = -BG, so
         that its moments are about the CG): its load is added to ``tau_ext``, with S
-        integrated from 0 (``SixDofResult.S``).
+        integrated from 0 (``SixDofResult.S``), and the hydrodynamic forces act on the
+        velocity relative to its orbital velocity.
     rtol, atol, max_step, method
         Passed to ``solve_ivp``; ``max_step`` keeps the step below the rudder series'
         features.
@@ -98,10 +108,12 @@ def reference_6dof(params: SixDofParams, t_grid: np.ndarray, rudder_of_t: Callab
     def rhs(t: float, s: np.ndarray) -> np.ndarray:
         eta, nu = s[:6], s[6:12]
         load = None if tau_ext is None else np.asarray(tau_ext(t, eta, nu), dtype=float).reshape(6)
+        orb = None
         if block is not None:
             strip = strip_load_at(block, t, float(s[12]), eta, nu)
             load = strip if load is None else load + strip
-        out = six_dof_derivative(params, t, s[:12], float(rudder_of_t(t)), load)
+            orb = orbital_velocity_at(block, t, float(s[12]), eta)
+        out = six_dof_derivative(params, t, s[:12], float(rudder_of_t(t)), load, orb)
         if block is None:
             return out
         return np.append(out, out[0] * ex + out[1] * ey)

@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 from conftest import zigzag
+from plant_runs import fly_logged
 from odrc.errors import ConfigError
 from odrc.hull_geometry import neutral_spheroid
 from odrc.model import coefficient_model, printed_model
@@ -134,26 +135,8 @@ def run_logged(cfg, logic, t_end, per_control=10):
     """Run the plant with a 25 Hz command; log eta, nu at each command and the actual rudder
     at every physics step."""
     keys = ("t", "x", "y", "z", "roll", "pitch", "psi_unwrapped", "u", "v", "w", "p", "q", "r")
-    log = {k: [] for k in keys}
-    t_fine, rudder_fine = [0.0], [0.0]
-    with Plant(cfg) as plant:
-        iq = plant.model.jnt_qposadr[plant.model.joint("rudder").id]
-        qpos = plant.data.qpos
-        rudder_fine[0] = float(qpos[iq])
-        for _ in range(int(round(t_end / (plant.dt * per_control))) + 1):
-            m = plant.measurement()
-            for k in keys:
-                log[k].append(getattr(m, k))
-            if m.t >= t_end - 1e-9:
-                break
-            cmd = logic(m)
-            for _ in range(per_control):
-                plant.step(cmd)
-                t_fine.append(plant.time)
-                rudder_fine.append(float(qpos[iq]))
-        S = plant._hydro.S
-    log = {k: np.array(v) for k, v in log.items()}
-    t_fine, rudder_fine = np.array(t_fine), np.array(rudder_fine)
+    log, t_fine, rudder_fine, S = fly_logged(cfg, logic, t_end, lambda m: {k: getattr(m, k) for k in keys},
+                                             per_control, at_end=lambda plant: plant._hydro.S)
     return log, (lambda s: float(np.interp(s, t_fine, rudder_fine))), S
 
 
@@ -262,7 +245,6 @@ def test_free_decay_periods():
 
 # -- (d), (e) a 4 m beam sea ------------------------------------------------------------------
 
-@pytest.mark.slow
 def test_beam_sea_4m_roll_pitch_heave_in_the_log(tmp_path):
     """H1/3 = 4 m, waves 90 deg to the heading, 30 components, strip load, dof 6, 600 s with
     the PID controller: roll, pitch and heave in log.csv, non-zero and bounded; roll's zero

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from conftest import zigzag
+from plant_runs import fly_logged
 from odrc.current import CurrentConfig
 from odrc.model import coefficient_model, printed_model
 from odrc.plant import Plant, PlantConfig, WaveConfig, reference_trajectory
@@ -31,26 +32,11 @@ PAPER_GAINS = (12.0638, 16.0068)
 def run_and_reference(cfg: PlantConfig, logic, t_end: float = T_END, per_control: int = 10):
     """Run the plant with a 25 Hz command (``logic(measurement)``), log the rudder angle at
     every physics step and the state at every command, and integrate the reference."""
-    log = {k: [] for k in ("t", "psi", "r", "v", "x", "y")}
-    t_fine, rudder_fine = [0.0], [0.0]
-    with Plant(cfg) as plant:
-        iq = plant.model.jnt_qposadr[plant.model.joint("rudder").id]
-        qpos = plant.data.qpos
-        for k in range(int(round(t_end / (plant.dt * per_control))) + 1):
-            m = plant.measurement()
-            for key in log:
-                log[key].append(m.psi_unwrapped if key == "psi" else getattr(m, key))
-            if m.t >= t_end - 1e-9:
-                break
-            cmd = logic(m)
-            for _ in range(per_control):
-                plant.step(cmd)
-                t_fine.append(plant.time)
-                rudder_fine.append(float(qpos[iq]))
-        phases = plant.wave_phases()
-    log = {k: np.array(v) for k, v in log.items()}
-    log["rudder"] = np.array(rudder_fine)
-    t_fine, rudder_fine = np.array(t_fine), np.array(rudder_fine)
+    keys = ("t", "psi", "r", "v", "x", "y")
+    log, t_fine, rudder_fine, phases = fly_logged(
+        cfg, logic, t_end, lambda m: {k: m.psi_unwrapped if k == "psi" else getattr(m, k) for k in keys},
+        per_control, at_end=lambda plant: plant.wave_phases())
+    log["rudder"] = rudder_fine
     ref = reference_trajectory(cfg, log["t"], lambda s: float(np.interp(s, t_fine, rudder_fine)))
     return log, ref, phases
 

@@ -318,7 +318,6 @@ def test_tuned_px4_holds_each_heading_step_within_3_deg(tmp_path):
     assert e[(t > 10) & (t < 50)].max() < 3.0                   # the +30 deg step overshoots < 3 deg
 
 
-@pytest.mark.slow
 def test_committed_px4_baselines_pass(tmp_path, capsys):
     """``odrc regress --controllers px4 --scenarios heading-steps,moderate`` passes against the
     committed baselines, two PX4 instances at once; the step counts are identical, the

@@ -354,7 +354,6 @@ def mujoco_coordinates_run(h: float = 0.004, n: int = 25000):
     return eta_end, nu_end, ref
 
 
-@pytest.mark.slow
 def test_scalar_form_in_mujoco_coordinates_matches_the_reference_over_100_s():
     eta_end, nu_end, ref = mujoco_coordinates_run()
     np.testing.assert_allclose(eta_end, ref.eta[-1], atol=1e-6)

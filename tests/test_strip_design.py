@@ -116,7 +116,6 @@ def test_nominal_gains_include_the_relative_velocity_forcing_with_six_dof():
     assert abs(_fit(Y, C, S)[0] - _fit(Y0, C, S)[0]) > 0.05 * np.max(np.abs(_fit(Y, C, S)))
 
 
-@pytest.mark.slow
 def test_odrc_beats_lqr_on_moderate_again(tmp_path):
     from odrc.runner import run_scenario
 

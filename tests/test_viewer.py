@@ -153,7 +153,6 @@ print(json.dumps({"shape": [h, w], "yellow": int(yellow.sum())}))
 """
 
 
-@pytest.mark.slow
 def test_a_headless_screenshot_shows_the_hull(tmp_path):
     png = tmp_path / "view.png"
     env = dict(os.environ, MUJOCO_GL="egl")

@@ -27,6 +27,7 @@ from __future__ import annotations
 import contextlib
 import math
 import sys
+import time
 from pathlib import Path
 from typing import Any, Callable, TextIO
 
@@ -158,9 +159,26 @@ class ArduPilotSource:
         """The rudder for the next physics step; on the ``last`` one the held rudder (no I/O)."""
         if last and self.proto.last is not None:
             return self.proto.last.rudder_rad
-        rudder = self.proto.exchange(meas, k)
-        self._gcs(meas)
+        try:
+            rudder = self.proto.exchange(meas, k)
+            self._gcs(meas)
+        except LinkClosed as exc:
+            raise self._why_closed(exc) from exc
         return rudder
+
+    def _why_closed(self, exc: LinkClosed, wait_s: float = 2.0) -> LinkClosed:
+        """The error to end the run with when a link closed: ardurover's exit (signal or code)
+        when it has ended, else ``exc``.  A killed firmware's sockets can close before its
+        exit is visible to ``poll``, so this waits up to ``wait_s`` (wall) for it."""
+        fw = self.firmware
+        if fw is None:
+            return exc
+        deadline = time.monotonic() + wait_s
+        why = fw.exit_reason()
+        while why is None and time.monotonic() < deadline:
+            time.sleep(0.01)
+            why = fw.exit_reason()
+        return exc if why is None else LinkClosed(f"ardurover {why} ({exc})")
 
     def warmup(self, plant: Any, stop: Any = None, max_s: float = 300.0) -> float:
         """Step ``plant`` in lockstep until ArduPilot is armed in GUIDED; returns the simulated

@@ -291,11 +291,12 @@ def _heading_errors_deg(log):
 @pytest.mark.slow
 def test_tuned_px4_holds_each_heading_step_within_3_deg(tmp_path):
     """``odrc run --scenario heading-steps --controller px4`` with the shipped airframe:
-    completed, no lockstep fault, and over the 3 s before each next step (t = 10 s, 50 s) the
-    true heading within 3 deg of the reference (measured with the 3-DOF plant: at most 2.1-2.3
-    deg before t = 10 s, where PX4's yaw estimate sits ~1.2 deg above the true heading, and
-    0.6 deg before t = 50 s; with PX4's stock gains 16.5 deg before t = 50 s; docs/px4.md).
-    The +30 deg step overshoots less than 3 deg."""
+    completed, no lockstep fault, and each step's heading held before the next step (the
+    issue's criterion): over the last 3 s of the +30 deg step (t = 47-50 s) and of the -45 deg
+    step (97-100 s) the true heading within 3 deg of the reference; the +30 deg step
+    overshoots less than 3 deg.  The initial hold (t < 10 s) is not a step (PX4 settles there
+    after the plant's reset).  Measured on the 6-DOF plant: 0.72-0.85 and 2.0-2.4 deg, PX4's yaw
+    estimate sitting about 1 deg off the true heading (docs/px4.md)."""
     _build()
     from odrc.cli import main
 
@@ -309,11 +310,11 @@ def test_tuned_px4_holds_each_heading_step_within_3_deg(tmp_path):
     log = read_log(out / "log.csv")
     t, e = log["t"], _heading_errors_deg(log)
     worst = {}
-    for t_step in (10.0, 50.0):
-        window = (t >= t_step - 3.0) & (t < t_step - 1e-9)
+    for t_next in (50.0, 100.0 + 1e-6):
+        window = (t >= t_next - 3.0) & (t < t_next)
         assert window.sum() > 50
-        worst[t_step] = float(np.abs(e[window]).max())
-    print(f"\nmax |heading error| over the 3 s before each step (deg): {worst}")
+        worst[t_next] = float(np.abs(e[window]).max())
+    print(f"\nmax |heading error| over the 3 s before each next step (deg): {worst}")
     assert all(w < 3.0 for w in worst.values()), worst
     assert e[(t > 10) & (t < 50)].max() < 3.0                   # the +30 deg step overshoots < 3 deg
 

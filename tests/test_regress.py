@@ -173,7 +173,14 @@ def test_machine_dependent_metrics_are_recorded_not_judged():
         m = load_baseline(path)["metrics"]
         for key in ("wall_s", "rtf"):
             assert m[key]["direction"] == "record", (path.name, key)
-        assert m["rms_psi_e"]["direction"] in ("lower", "equal")
+        if path.name.endswith("__px4.json"):
+            # PX4's heading depends on its EKF's yaw estimate, which varies from run to run by
+            # more than any useful tolerance (odrc.regress.judge.PX4_RULES): recorded, while
+            # its rudder is judged
+            assert m["rms_psi_e"]["direction"] == "record", path.name
+            assert m["rms_rudder"]["direction"] in ("lower", "equal"), path.name
+        else:
+            assert m["rms_psi_e"]["direction"] in ("lower", "equal"), path.name
 
 
 # --- baseline files and the CLI's input errors -----------------------------------------------

@@ -55,11 +55,12 @@ def test_committed_ardupilot_baselines_pass(firmware, tmp_path, capsys):
 
 def test_tuned_ardupilot_holds_each_heading_step(firmware, tmp_path):
     """odrc run --scenario heading-steps --controller ardupilot with the shipped parameters:
-    completed, the heading's mean over the 5 s before each step within 1.5 deg of the
-    reference (the 1 m sea swings it +-3 deg; measured +0.90 and +0.49), and the heading just
-    before each step within 4 deg.  Measured just before the steps: +0.79 and -2.98 deg, so
-    the issue's 3 deg holds in the runs made, but with a margin (0.02 deg) below the
-    run-to-run spread of a firmware run (docs/ardupilot.md); the test bounds it at 4 deg."""
+    completed, no lockstep fault, and each step's heading held before the next step (the
+    issue's criterion): over the last 3 s of the +30 deg step (t = 47-50 s) and of the -45 deg
+    step (97-100 s) the heading within 3 deg of the reference, and its 5 s mean within 1.5 deg
+    (the 1 m sea swings it by about +-2 deg).  Measured on the 6-DOF plant: at most 0.36 and
+    1.79 deg, means -0.34 and -0.72 deg.  The initial hold (t < 10 s) is not a step: the
+    firmware settles there after the plant's reset at t = 0 (-3.2 .. +2.1 deg measured)."""
     out = tmp_path / "run"
     assert main(["run", "--scenario", "heading-steps", "--controller", "ardupilot", "--out", str(out),
                  "--no-plots", "--quiet"]) == 0
@@ -67,14 +68,13 @@ def test_tuned_ardupilot_holds_each_heading_step(firmware, tmp_path):
     assert m["status"] == "completed" and m["lockstep_faults"] == 0
     rows = list(csv.DictReader(open(out / "log.csv")))
     t = [float(r["t"]) for r in rows]
-    for t_step in (10.0, 50.0):
-        i = max(k for k, tk in enumerate(t) if tk < t_step - 1e-9)
-        r = rows[i]
-        err = math.degrees(math.remainder(float(r["psi"]) - float(r["psi_ref"]), 2 * math.pi))
-        assert abs(err) < 4.0, (t_step, err)
-        hold = [math.degrees(math.remainder(float(r["psi"]) - float(r["psi_ref"]), 2 * math.pi))
-                for r, tk in zip(rows, t) if t_step - 5.0 <= tk < t_step]
-        assert abs(sum(hold) / len(hold)) < 1.5, (t_step, sum(hold) / len(hold))
+    err = [math.degrees(math.remainder(float(r["psi"]) - float(r["psi_ref"]), 2 * math.pi)) for r in rows]
+    for t_next in (50.0, 100.0 + 1e-6):
+        last3 = [e for e, tk in zip(err, t) if t_next - 3.0 <= tk < t_next]
+        last5 = [e for e, tk in zip(err, t) if t_next - 5.0 <= tk < t_next]
+        assert len(last3) > 50
+        assert max(abs(e) for e in last3) < 3.0, (t_next, max(abs(e) for e in last3))
+        assert abs(sum(last5) / len(last5)) < 1.5, (t_next, sum(last5) / len(last5))
 
 
 def test_compare_and_sweep_run_ardupilot_beside_in_process_controllers(firmware, tmp_path, capsys):

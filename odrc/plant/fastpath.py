@@ -93,6 +93,10 @@ def _libmujoco() -> ctypes.CDLL:
 
 #: modules whose scalar functions the kernel calls: compiled with it (:func:`jit_kernel`)
 KERNEL_MODULES = (kernel, strip_theory, six_dof)
+#: the large functions, compiled as functions of their own and called: inlining them into
+#: each caller (as every small one is) made the first compile ~11 s instead of ~4 s, paid by
+#: every process that makes a compiled plant, for ~2 % of the step rate
+NOT_INLINED = frozenset({"wave_loads", "orbital_velocity", "scalar_accelerations"})
 
 
 def _jit_module(module, ns: dict, njit) -> None:
@@ -100,7 +104,7 @@ def _jit_module(module, ns: dict, njit) -> None:
     for name, fn in vars(module).items():
         if inspect.isfunction(fn) and fn.__module__ == module.__name__:
             ns[name] = njit(types.FunctionType(fn.__code__, ns, name, fn.__defaults__, fn.__closure__),
-                            inline="always", error_model="numpy")
+                            inline="never" if name in NOT_INLINED else "always", error_model="numpy")
 
 
 def jit_kernel() -> dict:

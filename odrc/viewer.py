@@ -265,10 +265,16 @@ def save_png(image: np.ndarray, path: str | Path) -> Path:
     """Write an RGB image as PNG (matplotlib, a dependency already)."""
     import matplotlib.image
 
-    p = Path(path)
-    if p.parent and not p.parent.exists():
-        raise ConfigError(f"--screenshot {path}: the folder {p.parent} does not exist")
+    p = _screenshot_path(path)
     matplotlib.image.imsave(p, image)
+    return p
+
+
+def _screenshot_path(path: str | Path) -> Path:
+    """``path`` if its folder exists, else the one-line error (checked before a run, too)."""
+    p = Path(path)
+    if p.parent and not p.parent.is_dir():
+        raise ConfigError(f"--screenshot {path}: the folder {p.parent} does not exist")
     return p
 
 
@@ -301,6 +307,7 @@ def view_scenario(sc: Scenario, *, controller: str | None = None, duration_s: fl
     if camera not in CAMERAS:
         raise ConfigError(f"camera = {camera!r}: expected one of {', '.join(CAMERAS)}")
     if screenshot is not None:
+        _screenshot_path(screenshot)            # a bad path is refused before the run, not after
         _prefer_egl_without_display()
     from .plant import Plant
     from .runner import ControllerSource, prepare_run

@@ -164,3 +164,15 @@ def test_a_headless_screenshot_shows_the_hull(tmp_path):
     assert res["shape"] == [720, 1280]
     assert res["yellow"] > 2000, res               # the hull's yellow material, in the centre
     assert "wrote" in out.stdout and png.stat().st_size > 10_000
+
+
+def test_a_screenshot_into_a_missing_folder_is_refused_before_the_run(tmp_path):
+    """One line, exit 2, and no run: the path is checked before the scenario starts."""
+    missing = tmp_path / "no" / "such" / "x.png"
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    r = subprocess.run([sys.executable, "-m", "odrc", "view", "--scenario", "moderate", "--duration", "600",
+                        "--screenshot", str(missing)], capture_output=True, text=True, env=env, timeout=120)
+    assert r.returncode == 2
+    assert r.stderr.strip().splitlines() == [f"odrc: error: --screenshot {missing}: the folder {missing.parent} "
+                                            "does not exist"]
+    assert not missing.parent.exists()

@@ -127,6 +127,12 @@ SCHEMA: dict[str, dict[str, tuple[_Check, Any]]] = {
         "seed": (_int(0, 2**31 - 1), 1),
         "gamma": (_num(1.0, 7.0), 3.3),
         "direction_deg": (_num(-360.0, 360.0), 0.0),
+        # directional spreading: "none" = long-crested (every component along direction_deg),
+        # "cos-power" = short-crested, D(theta) = C(n) cos^n(theta - theta0) (DNV-RP-C205 3.5.8)
+        "spreading": (_choice("none", "cos-power"), "none"),
+        "spreading_exponent": (_num(1.0, 50.0), 2.0),
+        # load "strip": the sea is brought in over this time (s); none = 30 s (WaveConfig.ramp_s)
+        "ramp_s": (_optional(_num(0.0, 1e4)), None),
         "encounter": (_choice("none", "fixed", "follow"), "none"),
         "load": (_choice("elevation", "froude-krylov", "strip"), "elevation"),
         "load_depth_m": (_num(0.0, 200.0), 5.0),

@@ -31,9 +31,11 @@ class Sea:
     omega : (N,) wave frequencies (rad/s)
     design_frequencies : (N,) frequencies the exosystem uses (rad/s): omega itself when the
         scenario's encounter is "none", else |omega_e| at u0 and the nominal encounter angle
+        (each component's own, chi_i - psi, in a short-crested sea)
     gains : (N,) contribution of each unit oscillator to d (units of d)
     phases : (N,) initial phases eps_i (rad)
-    direction_rad : propagation direction (world, rad)
+    direction_rad : propagation direction (world, rad); the mean direction theta0 of a
+        short-crested sea
     encounter : "none" | "fixed" | "follow"
     amplitude_scale : amplitude a of the unit oscillators, w(0) = a [cos eps_i, -omega_i sin eps_i]
         (the scenario's ``initial.wave_state_scale``): the plant's sea is d = a sum gain_i cos theta_i,
@@ -43,6 +45,9 @@ class Sea:
     load : the plant's load mode, "disturbance" (d from the gains) or "strip" (strip theory
         from the amplitudes; the gains are then the design's nominal model of the load)
     strips : strips of the strip-theory load
+    directions_rad : (N,) propagation direction chi_i of each component (world, rad); default
+        (None) ``direction_rad`` for every component, the long-crested sea
+    spreading : the scenario's ``wave.spreading``, "none" (long-crested) or "cos-power"
     """
 
     omega: np.ndarray
@@ -55,6 +60,30 @@ class Sea:
     amplitudes: np.ndarray = field(default_factory=lambda: np.zeros(0))
     load: str = "disturbance"
     strips: int = 20
+    directions_rad: np.ndarray | None = None
+    spreading: str = "none"
+
+    def __post_init__(self) -> None:
+        if self.directions_rad is None:
+            object.__setattr__(self, "directions_rad", np.full(self.omega.size, float(self.direction_rad)))
+        else:
+            chi = np.asarray(self.directions_rad, dtype=float)
+            if chi.shape != self.omega.shape:
+                raise ConfigError(f"sea directions: expected shape {self.omega.shape} like the frequencies, "
+                                  f"got {chi.shape}")
+            object.__setattr__(self, "directions_rad", chi)
+
+    @property
+    def long_crested(self) -> bool:
+        """Every component travels along ``direction_rad`` (``spreading`` "none")."""
+        return self.spreading == "none"
+
+    def encounter_angles(self, heading_rad: float) -> np.ndarray | float:
+        """beta = chi - psi (rad) of the components at heading psi: one float for a long-crested
+        sea (the angle of every component, computed as before spreading existed), else (N,)."""
+        if self.long_crested:
+            return self.direction_rad - heading_rad
+        return self.directions_rad - heading_rad
 
     @property
     def n(self) -> int:
@@ -84,6 +113,12 @@ def build_sea(sc: Scenario, seed: int | None = None) -> Sea:
 
     ``seed`` replaces the scenario's ``wave.seed`` (random phases) when given; phases the
     scenario states explicitly are kept.
+
+    ``wave.spreading = "cos-power"``: a short-crested sea, one direction per frequency
+    component (:func:`odrc.waves.cos_power_directions`, DNV-RP-C205 sec. 3.5.8), assigned in
+    a random order drawn from the wave seed's generator after the phases (so a seed's phases
+    are those of the long-crested sea).  The design frequencies and the Froude-Krylov gains
+    then use each component's own encounter angle chi_i - psi.
     """
     w = dict(sc.sections["wave"])
     if seed is not None:
@@ -92,28 +127,35 @@ def build_sea(sc: Scenario, seed: int | None = None) -> Sea:
     speed = sc.sections["model"]["speed_m_s"]
     water_depth = sc.sections["plant"]["seabed_depth_m"]
     direction = math.radians(w["direction_deg"])
+    spreading = w["spreading"]
     empty = np.zeros(0)
     if w["spectrum"] == "none" or (w["significant_height_m"] == 0.0 and w["gains"] is None):
-        return Sea(empty, empty, empty, empty, direction, w["encounter"], scale)
+        return Sea(empty, empty, empty, empty, direction, w["encounter"], scale, spreading=spreading)
+    rng = np.random.default_rng(w["seed"])      # phases first, then the directions' order
     if w["frequencies_rad_s"] is not None:
         omega = np.asarray(w["frequencies_rad_s"], float)
         d_omega = np.gradient(omega) if omega.size > 1 else np.array([w["omega_max_rad_s"] - w["omega_min_rad_s"]])
         spec = waves.pierson_moskowitz if w["spectrum"] == "pm" else \
             (lambda om, hs: waves.jonswap(om, hs, gamma=w["gamma"]))
         amplitude = np.sqrt(2.0 * spec(omega, w["significant_height_m"]) * np.abs(d_omega))
-        phases = np.random.default_rng(w["seed"]).uniform(0.0, 2 * np.pi, omega.size)
+        phases = rng.uniform(0.0, 2 * np.pi, omega.size)
     else:
         comps = waves.discretise_spectrum(None, w["omega_min_rad_s"], w["omega_max_rad_s"], w["components"],
-                                          w["seed"], significant_height_m=w["significant_height_m"],
+                                          rng, significant_height_m=w["significant_height_m"],
                                           kind=w["spectrum"], gamma=w["gamma"])
         omega, amplitude, phases = comps.omega, comps.amplitude_m, comps.phase_rad
     if w["phases_deg"] is not None:
         phases = np.radians(w["phases_deg"])
+    if spreading == "none":
+        directions = np.full(omega.size, direction)
+        beta = direction - nominal_heading_rad(sc)              # one angle: the long-crested sea as before
+    else:
+        directions = waves.cos_power_directions(omega.size, direction, w["spreading_exponent"], rng)
+        beta = directions - nominal_heading_rad(sc)
     if w["encounter"] == "none":
         design_freq = omega
     else:
         # finite depth: the wave numbers of the seabed depth the plant uses
-        beta = direction - nominal_heading_rad(sc)
         k = wave_kinematics.wave_number(omega, water_depth)
         design_freq = np.abs(wave_kinematics.encounter_frequency(omega, k, speed, beta))
     if w["gains"] is not None:
@@ -123,18 +165,19 @@ def build_sea(sc: Scenario, seed: int | None = None) -> Sea:
         # the seabed's depth.  "froude-krylov": the plant's d; "strip": the design's nominal
         # model of the load, while the plant computes it by strip theory at the live pose.
         gains = waves.froude_krylov_gains(omega, amplitude, w["load_depth_m"], HULL_MASS_KG / RHO_SEAWATER_KG_M3,
-                                          encounter_angle_rad=direction - nominal_heading_rad(sc),
+                                          encounter_angle_rad=beta,
                                           water_depth_m=water_depth)
     else:
         gains = amplitude
     # Components in the spectrum's far tail carry nothing and make the exosystem unobservable.
-    keep = gains > MIN_RELATIVE_GAIN * np.max(np.abs(gains)) if gains.size else gains.astype(bool)
+    # (|gain|: a component from the other side of the heading pushes the other way)
+    keep = np.abs(gains) > MIN_RELATIVE_GAIN * np.max(np.abs(gains)) if gains.size else gains.astype(bool)
     if w["gains"] is not None:
         keep[:] = True
     amplitudes = np.zeros(0) if w["gains"] is not None else np.asarray(amplitude, float)[keep]
     return Sea(omega[keep], design_freq[keep], gains[keep], np.asarray(phases, float)[keep], direction,
                w["encounter"], scale, amplitudes, "strip" if w["load"] == "strip" else "disturbance",
-               w["strips"])
+               w["strips"], directions[keep], spreading)
 
 
 def strip_disturbance_model(sc: Scenario, model: SwayYawModel, sea: Sea) -> tuple[np.ndarray, np.ndarray]:
@@ -144,8 +187,8 @@ def strip_disturbance_model(sc: Scenario, model: SwayYawModel, sea: Sea) -> tupl
     :func:`nominal_heading_rad`, surge u0, the start depth, level hull, no rates;
     :func:`odrc.strip_theory.nominal_load_gains`) gives per component Y_i = Yc_i cos theta_i
     + Ys_i sin theta_i and N_i likewise.  With the exosystem state w = [cos theta_i,
-    -omega_e,i sin theta_i] (13)-(15) (omega_e,i = omega_i - k_i u0 cos beta, signed, the rate of
-    theta_i), H = [[Yc, -Ys / omega_e], [Nc, -Ns / omega_e]], and the load enters (v', r') as
+    -omega_e,i sin theta_i] (13)-(15) (omega_e,i = omega_i - k_i u0 cos beta_i, signed, the rate of
+    theta_i; beta_i = chi_i - psi, one angle for a long-crested sea), H = [[Yc, -Ys / omega_e], [Nc, -Ns / omega_e]], and the load enters (v', r') as
     T^-1 [Y, N] like in the plant: D = [T^-1; 0], so E = D H replaces the paper's D H of (7).
 
     With six degrees of freedom the plant's Table 2 forces act on the sway velocity relative
@@ -170,13 +213,15 @@ def strip_disturbance_model(sc: Scenario, model: SwayYawModel, sea: Sea) -> tupl
         ca, cv = diffraction_coefficients(six_dof_params(speed_m_s=speed))
         # A1(u0) = T A[:2, :2]: its first column, the forces per unit relative sway
         relative = tuple(float(x) for x in np.asarray(model.T) @ np.asarray(model.A)[:2, 0])
-    block = strip_parameters(neutral_spheroid(), sea.amplitudes, sea.omega, sea.phases, sea.direction_rad,
+    # per-component directions chi_i (short-crested); the one float of a long-crested sea as before
+    chi = sea.direction_rad if sea.long_crested else sea.directions_rad
+    block = strip_parameters(neutral_spheroid(), sea.amplitudes, sea.omega, sea.phases, chi,
                              depth, n_strips=sea.strips, z_axis_m=0.0, added_mass_coefficient=ca,
                              vertical_added_mass_coefficient=cv)
     Yc, Ys, Nc, Ns = nominal_load_gains(block, heading, speed, sc.sections["plant"]["start_depth_m"],
                                         relative_sway=relative)
     k = wave_kinematics.wave_number(sea.omega, depth)
-    we = wave_kinematics.encounter_frequency(sea.omega, k, speed, sea.direction_rad - heading)
+    we = wave_kinematics.encounter_frequency(sea.omega, k, speed, sea.encounter_angles(heading))
     if np.any(np.abs(we) < 1e-9):
         raise ConfigError("wave: a component is seen at encounter frequency 0 on the nominal run; "
                           "the exosystem cannot represent it (change direction_deg or the frequencies)")
@@ -231,7 +276,10 @@ def build_plant_config(sc: Scenario, seed: int | None = None, sea: Sea | None = 
     wave = WaveConfig(frequencies_rad_s=tuple(sea.omega), gains=tuple(sea.amplitude_scale * sea.gains),
                       phases_rad=tuple(sea.phases), direction_rad=sea.direction_rad, encounter=sea.encounter,
                       amplitudes_m=tuple(sea.amplitude_scale * sea.amplitudes), load=sea.load,
-                      strips=sea.strips)
+                      strips=sea.strips,
+                      # long-crested: () so the config stays that of a sea without spreading
+                      directions_rad=() if sea.long_crested else tuple(sea.directions_rad),
+                      ramp_s=sc.sections["wave"]["ramp_s"] if sea.load == "strip" else None)
     return PlantConfig(model=build_model(sc), physics_dt_s=p["physics_dt_s"], integrator=p["integrator"],
                        wave=wave, current=current, rudder_limit_rad=math.radians(r["limit_deg"]),
                        rudder_rate_rad_s=math.radians(r["rate_deg_s"]), seabed_depth_m=p["seabed_depth_m"],

@@ -33,8 +33,8 @@ What each degree of freedom is made of (details and sources in :class:`SixDofPar
   The *added mass* in heave and pitch is Lamb's (the issue's choice: the hull's geometry,
   :mod:`odrc.hull_geometry`), not the mirror of T.  The stern planes, the mirror of the
   rudder (Z_delta = Y_delta, M_delta = -N_delta), are driven by a depth hold
-  (:func:`stern_plane_angle`, LOS depth guidance and a PD pitch loop), when the parameters
-  give a depth to hold; else they are held at zero.
+  (:func:`stern_plane_angle`, LOS depth guidance with integral action and a PD pitch loop),
+  when the parameters give a depth to hold; else they are held at zero.
 * **Surge**: M11 = m + A11 (Lamb's k1); propeller thrust minus the resistance X_u|u| u|u|
   (Hoerner's drag of a streamlined body of revolution), with the thrust from a
   feed-forward + proportional speed law (:func:`thrust_law`) that holds u0; the full
@@ -104,10 +104,13 @@ DEFAULT_ROLL_DAMPING_RATIO = 0.3
 DEFAULT_SPEED_TIME_CONSTANT_S = 2.0
 #: Depth hold by the stern planes (:func:`stern_plane_angle`): LOS look-ahead (m), pitch-loop
 #: bandwidth (rad/s) and damping ratio, plane angle limit (rad, the rudder's 35 deg).
-DEFAULT_DEPTH_LOOKAHEAD_M = 40.0
+DEFAULT_DEPTH_LOOKAHEAD_M = 15.0
 DEFAULT_PITCH_BANDWIDTH_RAD_S = 0.3
 DEFAULT_PITCH_DAMPING_RATIO = 1.0
 DEFAULT_STERN_LIMIT_RAD = math.radians(35.0)
+#: Limit of the depth hold's integral term in the pitch command (rad): the integrator stops
+#: growing there (anti-windup, :func:`depth_integral_rate`).
+DEFAULT_DEPTH_INTEGRAL_LIMIT_RAD = math.radians(20.0)
 #: Kinematic viscosity of sea water at 15 C (m^2/s), ITTC 2011 fresh/sea-water tables.
 NU_SEAWATER_M2_S = 1.19e-6
 #: Drag coefficient of a fin plate broadside to the flow (-): Hoerner, *Fluid-Dynamic Drag*,
@@ -185,7 +188,15 @@ class SixDofParams:
     depth_hold_m : float or None
         z_d (m, NED depth) the stern planes hold (:func:`stern_plane_angle`); None: planes at 0.
     depth_lookahead_m : float
-        Delta (m) of the line-of-sight depth law theta_d = atan((z - z_d) / Delta).
+        Delta (m) of the line-of-sight depth law theta_d = atan((z - z_d) / Delta) + theta_i.
+    depth_integral_gain : float
+        K_i (rad / (m s)) of the depth hold's integral action theta_i = sat(K_i integral of
+        (z - z_d) dt): the outer loop z' = -u0 theta_d is then s^2 + (u0 / Delta) s + u0 K_i,
+        critically damped with K_i = u0 / (4 Delta^2) (the default; 3.1e-4 at 2 m/s), so that
+        a steady vertical load (the waves' second-order suction, a net buoyancy) leaves no
+        depth offset.
+    depth_integral_limit_rad : float
+        |theta_i| limit (rad), :data:`DEFAULT_DEPTH_INTEGRAL_LIMIT_RAD`.
     pitch_gain, pitch_rate_gain : float
         K_theta (-) and K_q (s) of the plane law delta_s = -(K_theta (theta - theta_d) + K_q q),
         from the pitch loop's bandwidth omega and damping ratio zeta at u0:
@@ -222,6 +233,8 @@ class SixDofParams:
     pitch_gain: float = 0.0
     pitch_rate_gain: float = 0.0
     stern_limit_rad: float = DEFAULT_STERN_LIMIT_RAD
+    depth_integral_gain: float = 0.0
+    depth_integral_limit_rad: float = DEFAULT_DEPTH_INTEGRAL_LIMIT_RAD
 
     def __post_init__(self) -> None:
         for nm in ("inertia_kg_m2", "lamb", "mass_matrix", "mass_matrix_inv", "coriolis_mass",
@@ -265,7 +278,8 @@ def six_dof_params(coefficients: dict[str, float] | None = None, speed_m_s: floa
                    depth_lookahead_m: float = DEFAULT_DEPTH_LOOKAHEAD_M,
                    pitch_bandwidth_rad_s: float = DEFAULT_PITCH_BANDWIDTH_RAD_S,
                    pitch_damping_ratio: float = DEFAULT_PITCH_DAMPING_RATIO,
-                   stern_limit_rad: float = DEFAULT_STERN_LIMIT_RAD) -> SixDofParams:
+                   stern_limit_rad: float = DEFAULT_STERN_LIMIT_RAD,
+                   depth_integral_gain: float | None = None) -> SixDofParams:
     """The 6-DOF parameters from the scenario-level inputs (sources in :class:`SixDofParams`).
 
     Parameters
@@ -293,6 +307,9 @@ def six_dof_params(coefficients: dict[str, float] | None = None, speed_m_s: floa
     depth_lookahead_m, pitch_bandwidth_rad_s, pitch_damping_ratio, stern_limit_rad : float
         The depth hold's LOS look-ahead (m), pitch-loop bandwidth (rad/s) and damping ratio,
         plane limit (rad); see :class:`SixDofParams`.
+    depth_integral_gain : float, optional
+        K_i (rad / (m s)) of the depth hold's integral action, [0, 1]; default u0 / (4 Delta^2)
+        (:class:`SixDofParams`), 0 = the PD law alone.
     """
     u0 = check_range("speed_m_s", speed_m_s, 0.0, 20.0)
     bg = check_range("bg_m", bg_m, 0.0, 1.0, low_open=True)
@@ -303,6 +320,8 @@ def six_dof_params(coefficients: dict[str, float] | None = None, speed_m_s: floa
     w_pitch = check_range("pitch_bandwidth_rad_s", pitch_bandwidth_rad_s, 0.0, 10.0, low_open=True)
     z_pitch = check_range("pitch_damping_ratio", pitch_damping_ratio, 0.0, 5.0)
     ds_lim = check_range("stern_limit_rad", stern_limit_rad, 0.0, math.pi / 2, low_open=True, high_open=True)
+    k_i = u0 / (4.0 * lookahead * lookahead) if depth_integral_gain is None else \
+        check_range("depth_integral_gain", depth_integral_gain, 0.0, 1.0)
     m = check_range("mass_kg", mass_kg, 0.0, None, low_open=True)
     L = check_range("length_m", length_m, 0.0, None, low_open=True)
     rho = check_range("rho_kg_m3", rho_kg_m3, 0.0, None, low_open=True)
@@ -347,7 +366,8 @@ def six_dof_params(coefficients: dict[str, float] | None = None, speed_m_s: floa
         x_uu_kg_m=x_uu, thrust_feedforward_n=-x_uu * u0 * abs(u0), speed_gain_n_s_m=kp_u,
         speed_time_constant_s=tau_u, roll_damping_n_m_s=k_p, roll_damping_ratio=zeta,
         roll_quadratic_kg_m2=k_pp, sway_yaw_mass=T, depth_hold_m=z_d if u0 > 0 else None,
-        depth_lookahead_m=lookahead, pitch_gain=k_th, pitch_rate_gain=k_q, stern_limit_rad=ds_lim)
+        depth_lookahead_m=lookahead, pitch_gain=k_th, pitch_rate_gain=k_q, stern_limit_rad=ds_lim,
+        depth_integral_gain=k_i)
 
 
 # -- the terms of (1) -------------------------------------------------------------------------
@@ -458,12 +478,13 @@ def thrust_law(params: SixDofParams, u: float, u_ref: float | None = None) -> fl
     return -params.x_uu_kg_m * u_ref * abs(u_ref) + params.speed_gain_n_s_m * (u_ref - u)
 
 
-def stern_plane_angle(params: SixDofParams, eta: np.ndarray, nu: np.ndarray) -> float:
+def stern_plane_angle(params: SixDofParams, eta: np.ndarray, nu: np.ndarray, depth_integral_m_s: float = 0.0) -> float:
     """delta_s (rad) of the depth hold, the plant's depth autopilot (as :func:`thrust_law` is
-    its speed controller): line-of-sight depth guidance and a PD pitch loop,
+    its speed controller): line-of-sight depth guidance with integral action and a PD pitch loop,
 
-        theta_d = atan((z - z_d) / Delta),   delta_s = sat(-(K_theta (theta - theta_d) + K_q q))
+        theta_d = atan((z - z_d) / Delta) + sat(K_i I),   delta_s = sat(-(K_theta (theta - theta_d) + K_q q))
 
+    with I = integral of (z - z_d) dt, ``depth_integral_m_s`` (:func:`depth_integral_rate`)
     (Fossen 2021, ch. 12 (vertical LOS guidance) and ch. 15 (PID pitch and depth autopilot);
     gains in :class:`SixDofParams`).  Too deep (z > z_d) asks for nose up (theta_d > 0).
     The planes' force is the axisymmetric mirror of the rudder's: (Z, M) = u^2 (Y_delta,
@@ -471,14 +492,30 @@ def stern_plane_angle(params: SixDofParams, eta: np.ndarray, nu: np.ndarray) -> 
     """
     if params.depth_hold_m is None:
         return 0.0
-    theta_d = math.atan((float(eta[2]) - params.depth_hold_m) / params.depth_lookahead_m)
+    lim_i = params.depth_integral_limit_rad
+    theta_i = min(lim_i, max(-lim_i, params.depth_integral_gain * depth_integral_m_s))
+    theta_d = math.atan((float(eta[2]) - params.depth_hold_m) / params.depth_lookahead_m) + theta_i
     ds = -(params.pitch_gain * (float(eta[4]) - theta_d) + params.pitch_rate_gain * float(nu[4]))
     lim = params.stern_limit_rad
     return min(lim, max(-lim, ds))
 
 
+def depth_integral_rate(params: SixDofParams, depth_m: float, depth_integral_m_s: float) -> float:
+    """dI/dt (m) of the depth hold's integrator: the depth error z - z_d, except that I stops
+    growing once K_i |I| reaches the limit (conditional integration, anti-windup); 0 without
+    a depth to hold or without integral action."""
+    if params.depth_hold_m is None or params.depth_integral_gain == 0.0:
+        return 0.0
+    e = depth_m - params.depth_hold_m
+    if params.depth_integral_gain * abs(depth_integral_m_s) >= params.depth_integral_limit_rad \
+            and e * depth_integral_m_s > 0.0:
+        return 0.0
+    return e
+
+
 def control_forces(params: SixDofParams, nu: np.ndarray, rudder_rad: float,
-                   eta: np.ndarray | None = None, flow_speed_m_s: float | None = None) -> np.ndarray:
+                   eta: np.ndarray | None = None, flow_speed_m_s: float | None = None,
+                   depth_integral_m_s: float = 0.0) -> np.ndarray:
     """tau of (1) from the actuators: thrust (surge), rudder B1(u) delta in (Y, N) and, with
     ``eta`` and a depth hold, the stern planes u^2 (Y_delta, -N_delta) delta_s in (Z, M).
     The thrust law reads u = nu[0]; the fins' lift scales with the square of the flow speed
@@ -486,7 +523,7 @@ def control_forces(params: SixDofParams, nu: np.ndarray, rudder_rad: float,
     u = float(nu[0])
     uf = u if flow_speed_m_s is None else float(flow_speed_m_s)
     b = params.b1_per_speed2 * (uf * uf) * rudder_rad
-    ds = 0.0 if eta is None else stern_plane_angle(params, eta, nu)
+    ds = 0.0 if eta is None else stern_plane_angle(params, eta, nu, depth_integral_m_s)
     sz, sm = params.b1_per_speed2 * (uf * uf) * ds
     return np.array([thrust_law(params, u), b[0], sz, 0.0, -sm, b[1]])
 
@@ -544,22 +581,26 @@ def rigid_body_mass_matrix(params: SixDofParams) -> np.ndarray:
 
 
 def body_accelerations(params: SixDofParams, eta: np.ndarray, nu: np.ndarray, rudder_rad: float,
-                       tau_external: np.ndarray | None = None, nu_orb: np.ndarray | None = None) -> np.ndarray:
+                       tau_external: np.ndarray | None = None, nu_orb: np.ndarray | None = None,
+                       depth_integral_m_s: float = 0.0) -> np.ndarray:
     """nu' = M^-1 (tau + tau_ext - C(nu) nu - D(nu) nu - g(eta)), (6,), eq. (1).
 
     With the waves' orbital velocity ``nu_orb`` = (u, v, w) at the CG (m/s, FRD): the
     relative-velocity form (module docstring), nu_w = nu - (nu_orb, 0, 0, 0),
     nu' = M^-1 (tau(nu, u_w) + tau_ext - C_RB(nu) nu - C_A(nu_w) nu_w - D(nu_w) nu_w - g(eta)).
+    ``depth_integral_m_s``: the depth hold's integrator state (:func:`stern_plane_angle`).
     """
     nu = np.asarray(nu, dtype=float)
     if nu_orb is None:
-        rhs = (control_forces(params, nu, rudder_rad, eta) - _coriolis_force(params, nu)
+        rhs = (control_forces(params, nu, rudder_rad, eta, depth_integral_m_s=depth_integral_m_s)
+               - _coriolis_force(params, nu)
                - damping_forces(params, nu) - restoring_forces(params, eta))
     else:
         nu_w = nu - np.concatenate([np.asarray(nu_orb, dtype=float).reshape(3), np.zeros(3)])
         m_rb = rigid_body_mass_matrix(params)
         coriolis = coriolis_matrix(m_rb, nu) @ nu + coriolis_matrix(params.coriolis_mass - m_rb, nu_w) @ nu_w
-        rhs = (control_forces(params, nu, rudder_rad, eta, flow_speed_m_s=nu_w[0]) - coriolis
+        rhs = (control_forces(params, nu, rudder_rad, eta, flow_speed_m_s=nu_w[0],
+                              depth_integral_m_s=depth_integral_m_s) - coriolis
                - damping_forces(params, nu_w) - restoring_forces(params, eta))
     if tau_external is not None:
         rhs = rhs + np.asarray(tau_external, dtype=float)
@@ -568,15 +609,17 @@ def body_accelerations(params: SixDofParams, eta: np.ndarray, nu: np.ndarray, ru
 
 def six_dof_derivative(params: SixDofParams, t: float, state: np.ndarray, rudder: float,
                        tau_external: np.ndarray | None = None, nu_orb: np.ndarray | None = None) -> np.ndarray:
-    """d/dt of state = (eta, nu) (12,), eq. (1): [J(eta) nu, nu'].
+    """d/dt of state = (eta, nu) (12,), eq. (1): [J(eta) nu, nu'], or of (eta, nu, I) (13,)
+    with the depth hold's integrator I: [J(eta) nu, nu', dI/dt] (:func:`depth_integral_rate`).
 
     Parameters
     ----------
     params : SixDofParams
     t : float
         Time (s); the equations are autonomous, ``t`` is for solve_ivp.
-    state : array (12,)
-        eta = (x, y, z (m), phi, theta, psi (rad)) NED, nu = (u, v, w (m/s), p, q, r (rad/s)) FRD.
+    state : array (12,) or (13,)
+        eta = (x, y, z (m), phi, theta, psi (rad)) NED, nu = (u, v, w (m/s), p, q, r (rad/s)) FRD,
+        and optionally the depth integral I (m s).
     rudder : float
         delta_r (rad), the paper's sign.
     tau_external : array (6,), optional
@@ -587,9 +630,12 @@ def six_dof_derivative(params: SixDofParams, t: float, state: np.ndarray, rudder
         velocity relative to it (:func:`body_accelerations`).
     """
     state = np.asarray(state, dtype=float)
-    eta, nu = state[:6], state[6:]
-    return np.concatenate([euler_kinematics(eta, nu),
-                           body_accelerations(params, eta, nu, rudder, tau_external, nu_orb)])
+    eta, nu = state[:6], state[6:12]
+    zi = float(state[12]) if state.size > 12 else 0.0
+    out = [euler_kinematics(eta, nu), body_accelerations(params, eta, nu, rudder, tau_external, nu_orb, zi)]
+    if state.size > 12:
+        out.append([depth_integral_rate(params, float(eta[2]), zi)])
+    return np.concatenate(out)
 
 
 # -- what the parameters predict ---------------------------------------------------------------
@@ -662,7 +708,8 @@ def straight_run_eigenvalues(params: SixDofParams) -> np.ndarray:
  IZ_IY,                                 # Iz - Iy (kg m^2), the roll row of C_RB
  WMB, BBG,                              # W - B (N), B BG (N m)
  DS_ON, ZD, LOS, KTH, KQ, DS_LIM,      # depth hold: 1.0 on, z_d, Delta, K_theta, K_q, limit
- MRB, IXRB, IYRB, IZRB) = range(52)     # M_RB = diag(m, m, m, Ix, Iy, Iz): C_RB and C_A apart
+ KI_DEPTH, LIM_I,                       # its integral action: K_i (rad / (m s)), |theta_i| limit
+ MRB, IXRB, IYRB, IZRB) = range(54)     # M_RB = diag(m, m, m, Ix, Iy, Iz): C_RB and C_A apart
 N_SCALAR = IZRB + 1
 
 
@@ -691,6 +738,7 @@ def scalar_parameters(params: SixDofParams) -> np.ndarray:
     if params.depth_hold_m is not None:
         c[DS_ON], c[ZD], c[LOS] = 1.0, params.depth_hold_m, params.depth_lookahead_m
         c[KTH], c[KQ], c[DS_LIM] = params.pitch_gain, params.pitch_rate_gain, params.stern_limit_rad
+        c[KI_DEPTH], c[LIM_I] = params.depth_integral_gain, params.depth_integral_limit_rad
     return c
 
 
@@ -711,7 +759,7 @@ def scalar_accelerations(c, u: float, v: float, w: float, p: float, q: float, r:
                          sth: float, cth_sph: float, cth_cph: float, delta: float,
                          fx: float = 0.0, fy: float = 0.0, fz: float = 0.0,
                          mx: float = 0.0, my: float = 0.0, mz: float = 0.0, depth: float = 0.0,
-                         uo: float = 0.0, vo: float = 0.0, wo: float = 0.0):
+                         uo: float = 0.0, vo: float = 0.0, wo: float = 0.0, zint: float = 0.0):
     """nu' = (u', v', w', p', q', r') of (1), FRD, with float arithmetic only (numba-ready).
 
     ``c`` is :func:`scalar_parameters`; (sth, cth_sph, cth_cph) = (sin theta, cos theta sin
@@ -720,7 +768,8 @@ def scalar_accelerations(c, u: float, v: float, w: float, p: float, q: float, r:
     singularity); (fx, ..., mz) the external force of (1) (N, N m, FRD); ``depth`` the CG's
     depth z (m, NED), read by the depth hold only (:func:`stern_plane_angle`, theta = asin(sth));
     (uo, vo, wo) the waves' orbital velocity at the CG (m/s, FRD,
-    :func:`odrc.strip_theory.orbital_velocity`; 0 in calm water or with the paper's d).
+    :func:`odrc.strip_theory.orbital_velocity`; 0 in calm water or with the paper's d); ``zint``
+    the depth hold's integrator state I (m s, :func:`scalar_depth_integral_rate`).
 
     Relative velocity (module docstring, "Relative velocity"): nu_w = nu - (uo, vo, wo, 0, 0, 0);
     the hydrodynamic forces (Table 2 and its mirror, the fins, the resistance) are evaluated
@@ -776,7 +825,10 @@ def scalar_accelerations(c, u: float, v: float, w: float, p: float, q: float, r:
     sz = sm = 0.0
     if c[DS_ON] != 0.0:     # depth hold by the stern planes (stern_plane_angle)
         sth_c = 1.0 if sth > 1.0 else (-1.0 if sth < -1.0 else sth)
-        theta_d = math.atan((depth - c[ZD]) / c[LOS])
+        ti = c[KI_DEPTH] * zint
+        lim_i = c[LIM_I]
+        ti = lim_i if ti > lim_i else (-lim_i if ti < -lim_i else ti)
+        theta_d = math.atan((depth - c[ZD]) / c[LOS]) + ti
         ds = -(c[KTH] * (math.asin(sth_c) - theta_d) + c[KQ] * q)
         lim = c[DS_LIM]
         ds = lim if ds > lim else (-lim if ds < -lim else ds)
@@ -792,3 +844,13 @@ def scalar_accelerations(c, u: float, v: float, w: float, p: float, q: float, r:
             c[IM_P] * K,
             c[IV21] * Z + c[IV22] * Mp,
             c[IT21] * Y + c[IT22] * N)
+
+
+def scalar_depth_integral_rate(c, depth: float, zint: float) -> float:
+    """:func:`depth_integral_rate` in the scalar form (``c`` of :func:`scalar_parameters`)."""
+    if c[DS_ON] == 0.0 or c[KI_DEPTH] == 0.0:
+        return 0.0
+    e = depth - c[ZD]
+    if c[KI_DEPTH] * abs(zint) >= c[LIM_I] and e * zint > 0.0:
+        return 0.0
+    return e

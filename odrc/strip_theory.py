@@ -9,9 +9,10 @@ as Python and numba compiles it to the same bits (``odrc.plant.fastpath.jit_kern
 Waves (linear Airy theory in water of depth h; :mod:`odrc.wave_kinematics`)
 -----------------------------------------------------------------------------
 Component i of elevation amplitude a_i, frequency omega_i and wave number k_i
-(omega_i^2 = g k_i tanh(k_i h)) propagates along e = (cos chi, sin chi) (NED, horizontal)
-with the phase theta_i(p, t) = eps_i + omega_i t - k_i p . e, the plant's convention
-(``kernel.parameters``).  With the phase of :mod:`odrc.wave_kinematics`, k x - omega t + eps,
+(omega_i^2 = g k_i tanh(k_i h)) propagates along e_i = (cos chi_i, sin chi_i) (NED,
+horizontal; one chi for a long-crested sea, one per component for a short-crested one) with
+the phase theta_i(p, t) = eps_i + omega_i t - k_i p . e_i, p the position relative to the
+water since t = 0, the plant's convention (``kernel.parameters``).  With the phase of :mod:`odrc.wave_kinematics`, k x - omega t + eps,
 equal to -theta_i, its formulas give, at depth z (positive down) and with the depth functions
 F_h = cosh(k (h - z)) / sinh(k h) and F_v = sinh(k (h - z)) / sinh(k h):
 
@@ -56,7 +57,7 @@ emerging section is not modelled).  Per strip, the force is
   a_enc = a_loc omega_e,ij / omega_i, omega_e,ij = omega_i - k_i P_j.  The section's own
   acceleration through still water is not here: its added-mass force is in the
   manoeuvring coefficients (T of eq. (6)).  The vertical velocity of the section across
-  the depth gradient (second order for a hull holding depth) is neglected.
+  the depth gradient, a second-order term, is in "Second order" below.
 * At zero speed and for waves long against the hull, rho V_j + m_j summed over the strips
   is G.I. Taylor's (1928) force on a body in an accelerating stream, (rho V + A) du/dt with
   A = C_a rho V, today's beam load rho V (1 + C_a) omega^2 a F_h (Morison's inertia term).
@@ -81,9 +82,33 @@ hull that follows a long beam wave then feels K = BG rho V a_y about its CG: the
 in an accelerating fluid, which heels quasi-statically to the apparent gravity,
 tan(phi) = a_y / g (tests/test_strip_theory.py, tests/test_plant_6dof.py).
 
-Orbital velocity (:func:`orbital_velocity`): the Airy velocity of the water at the CG, body
-FRD, with the same phases and depth functions; the 6-DOF hull's hydrodynamic (damping and
-lift) forces act on the velocity relative to it (Fossen 2021, ch. 10, relative velocity).  In a long wave (k L << 1) at rest,
+Second order (at the CG; ``SECOND_ORDER`` in the block, on by default).  The terms above are
+linear in the wave amplitude, but evaluated at the hull's *displaced* position: a hull that
+heaves with the water samples du/dt along its orbit, whose mean over a period is
+-(u . grad) u, not zero.  Without the matching second-order terms a neutrally buoyant hull
+sinks in a seaway (a downward mean force k (a omega F)^2 (rho V + A) per component; measured
+before these terms: 8.4 m mean depth from a 5 m start in a 4 m beam sea, with the depth hold
+on).  Two terms complete the accelerations to second order, both at the CG:
+
+* Froude-Krylov: the material acceleration Du/Dt = du/dt + (u . grad) u, the quadratic term
+  of Bernoulli's pressure, -rho grad(|u|^2 / 2) integrated over the volume (Newman 1977,
+  sec. 4.7 and 6.18 for the second-order pressure; Faltinsen 1990, sec. 5.2, mean drift
+  forces); force rho V (u . grad) u, acting on the axis like the linear Froude-Krylov force;
+* diffraction: the rate of change of the velocity the section sees also has the section's
+  vertical velocity across the depth gradient, w_s du/dz (the horizontal part is the
+  encounter frequency above); force diag(k1 rho V, A_h, A_v) R^T w_s du/dz at the CG.
+
+The velocity gradient of component i is symmetric and trace-free (irrotational,
+incompressible): with s along e_i, du_e/ds = -dw/dz = k a omega F_h sin(theta) and
+du_e/dz = dw/ds = -k a omega F_v cos(theta).  A hull that follows the water's orbits then
+feels the material acceleration along its path, whose mean is zero (closed orbits); the
+moments of the second-order forces about the CG other than the Froude-Krylov lever are of
+higher order in k L and are left out.
+
+Orbital velocity (the last three values of :func:`wave_loads`, :func:`orbital_velocity`): the
+Airy velocity of the water at the CG, body FRD, with the same phases and depth functions; the
+6-DOF hull's hydrodynamic (damping and lift) forces act on the velocity relative to it (Fossen
+2021, ch. 10, relative velocity).  In a long wave (k L << 1) at rest,
 expanding the phase along the hull, sin(theta - k xi cos beta) ~ sin(theta) - k xi cos(beta)
 cos(theta), the yaw moment is the slender-body result
 
@@ -93,9 +118,12 @@ integral S xi^2 = V a^2 / 5 for the spheroid, beta = chi - psi: zero in beam (be
 and head or following (0, 180 deg) seas for a level hull, largest at 45 deg (Newman 1977,
 sec. 7.9, the Munk-type wave moment; tests/test_strip_theory.py).
 
-Cost: per component two (cos, sin) pairs and three exponentials, then the strips by
-angle-addition and geometric recurrences (equally spaced strips: the phase steps by a
-constant angle, e^{-k z} by a constant factor), about 20 multiplications per strip and
+Cost: per component three (cos, sin) pairs (the CG, the first strip, the step) and four
+exponentials (the CG's two depth functions, the first strip's offset from them, the step),
+then the strips by angle-addition and geometric recurrences (equally spaced strips: the phase
+steps by a constant angle, e^{-k z} by a constant factor).  The strip's encounter frequency is
+linear in xi_j, so the loop only sums the accelerations times the strip masses and their first
+and second moments along the hull (precomputed in the block): 14 multiplications per strip and
 component.
 """
 
@@ -112,18 +140,24 @@ from .wave_kinematics import wave_number
 
 # -- strip block layout, declared once: name = offset from the block's start ------------------
 (NS, NC,                        # number of strips, number of wave components
- COS_CHI, SIN_CHI,              # propagation direction e (NED)
  DEPTH,                         # water depth h (m)
  Z_AXIS,                        # body FRD z of the hull axis relative to the CG (m)
  X0, DX,                        # first strip midpoint xi_0 = -a + dx / 2 (m), strip length dx (m)
  K1,                            # axial added mass per unit of Froude-Krylov mass (Lamb's k1)
  CA_RATIO,                      # C_a of the vertical (down) acceleration / C_a of the horizontal
- ) = range(10)
-HEADER = CA_RATIO + 1
-#: per strip (NS rows): xi_j (m), rho V_j (kg), C_a rho V_j (kg)
-STRIP_COLUMNS = 3
-#: per component (NC rows): a omega (m/s), omega (rad/s), k (rad/m), eps (rad), 1 / (1 - exp(-2 k h))
-WAVE_COLUMNS = 5
+ SECOND_ORDER,                  # 1.0: the second-order (convective) acceleration at the CG is on
+ RHO_V, ADDED_H,                # sum of rho V_j (kg) and of C_a rho V_j (kg) over the strips
+ RAMP_S,                        # the sea's ramp-in time T_r (s): amplitudes times r(t); 0 = none
+ ) = range(12)
+HEADER = RAMP_S + 1
+#: per strip (NS rows): rho V_j (kg), rho V_j xi_j (kg m), m_j = C_a rho V_j (kg), m_j xi_j (kg m),
+#: m_j xi_j^2 (kg m^2), xi_j the strip's midpoint (m)
+STRIP_COLUMNS = 5
+#: per component (NC rows): a omega (m/s), omega (rad/s), k (rad/m), eps (rad), 1 / (1 - exp(-2 k h)),
+#: cos chi_i, sin chi_i (its propagation direction, NED)
+WAVE_COLUMNS = 7
+#: offset of eps in a component's row
+EPS_COLUMN = 3
 
 
 def block_size(n_strips: int, n_components: int) -> int:
@@ -131,10 +165,11 @@ def block_size(n_strips: int, n_components: int) -> int:
     return HEADER + STRIP_COLUMNS * n_strips + WAVE_COLUMNS * n_components
 
 
-def strip_parameters(spheroid: Spheroid, amplitudes_m, frequencies_rad_s, phases_rad, direction_rad: float,
+def strip_parameters(spheroid: Spheroid, amplitudes_m, frequencies_rad_s, phases_rad, direction_rad,
                      water_depth_m: float, *, n_strips: int = 20, rho_kg_m3: float = RHO_SEAWATER_KG_M3,
                      added_mass_coefficient: float = 1.0, z_axis_m: float = 0.0,
-                     vertical_added_mass_coefficient: float | None = None) -> np.ndarray:
+                     vertical_added_mass_coefficient: float | None = None,
+                     second_order: bool = True, ramp_s: float = 0.0) -> np.ndarray:
     """The strip block of :func:`wave_loads` (layout: the offsets above; module docstring).
 
     Parameters
@@ -143,9 +178,10 @@ def strip_parameters(spheroid: Spheroid, amplitudes_m, frequencies_rad_s, phases
         Hull shape (:func:`odrc.hull_geometry.neutral_spheroid`).
     amplitudes_m, frequencies_rad_s, phases_rad : array (N,)
         Elevation amplitude a_i (m), frequency omega_i (rad/s, > 0) and phase eps_i (rad) of
-        each component; theta_i = eps_i + omega_i t - k_i S at the CG.
-    direction_rad : float
-        Propagation direction chi (NED, rad).
+        each component; theta_i = eps_i + omega_i t - k_i e_i . p at the CG.
+    direction_rad : float or array (N,)
+        Propagation direction chi (NED, rad): one for a long-crested sea, or one per component
+        (a short-crested sea, :func:`odrc.waves.spreading_directions`).
     water_depth_m : float
         h (m): the wave numbers solve omega^2 = g k tanh(k h)
         (:func:`odrc.wave_kinematics.wave_number`).
@@ -161,6 +197,16 @@ def strip_parameters(spheroid: Spheroid, amplitudes_m, frequencies_rad_s, phases
         (horizontal along e, vertical), exact for a level hull.
     z_axis_m : float
         Body FRD z of the hull axis relative to the CG (m): 0 with the CG on the axis.
+    second_order : bool
+        Add the second-order acceleration at the CG (module docstring, "Second order"); False
+        gives the linear load (the design's linearisation, :func:`nominal_load_gains`).
+    ramp_s : float
+        T_r (s), [0, 1e4]: the sea is brought in over the first T_r seconds, every amplitude
+        times r(t) = (1 - cos(pi t / T_r)) / 2 (1 from T_r on; 0 = the full sea from t = 0), so
+        that a hull started at rest in still water does not meet the full orbital velocity at
+        once (the start-up transient of a neutrally buoyant hull, which has no heave
+        stiffness, would otherwise carry it metres off its depth).  r'(t) is not added to the
+        accelerations: the ramp is a start-up device, not a wave.
 
     Returns
     -------
@@ -175,6 +221,11 @@ def strip_parameters(spheroid: Spheroid, amplitudes_m, frequencies_rad_s, phases
     if not (a.shape == w.shape == eps.shape and a.ndim == 1):
         raise ConfigError(f"wave amplitudes, frequencies, phases: expected three arrays of one length, got "
                           f"shapes {a.shape}, {w.shape}, {eps.shape}")
+    chi = np.asarray(direction_rad, dtype=float)
+    if chi.ndim > 1 or (chi.ndim == 1 and chi.shape != w.shape):
+        raise ConfigError(f"wave directions: expected one number or {w.size} (one per component), got shape "
+                          f"{chi.shape}")
+    chi = np.broadcast_to(chi, w.shape)
     if np.any(w <= 0.0):
         raise ConfigError("wave frequencies: expected numbers > 0 rad/s")
     h = check_range("water depth", water_depth_m, 0.0, 1e5, low_open=True)
@@ -187,7 +238,6 @@ def strip_parameters(spheroid: Spheroid, amplitudes_m, frequencies_rad_s, phases
     volume = dx / 6.0 * (spheroid.section_area(lo) + 4.0 * spheroid.section_area(mid) + spheroid.section_area(hi))
     out = np.zeros(block_size(ns, nc))
     out[NS], out[NC] = ns, nc
-    out[COS_CHI], out[SIN_CHI] = math.cos(direction_rad), math.sin(direction_rad)
     out[DEPTH], out[Z_AXIS] = h, float(z_axis_m)
     out[X0], out[DX] = mid[0], dx
     out[K1] = lamb_coefficients(spheroid).k1
@@ -195,16 +245,21 @@ def strip_parameters(spheroid: Spheroid, amplitudes_m, frequencies_rad_s, phases
     cv = ca if vertical_added_mass_coefficient is None else check_range(
         "vertical_added_mass_coefficient", vertical_added_mass_coefficient, 0.0, 10.0)
     out[CA_RATIO] = cv / ca
-    out[HEADER:HEADER + STRIP_COLUMNS * ns] = np.column_stack(
-        [mid, rho_kg_m3 * volume, added_mass_coefficient * rho_kg_m3 * volume]).ravel()
+    out[SECOND_ORDER] = 1.0 if second_order else 0.0
+    out[RHO_V] = float(np.sum(rho_kg_m3 * volume))
+    out[ADDED_H] = float(np.sum(added_mass_coefficient * rho_kg_m3 * volume))
+    out[RAMP_S] = check_range("wave.ramp_s", ramp_s, 0.0, 1e4)
+    fk = rho_kg_m3 * volume
+    am = added_mass_coefficient * fk
+    out[HEADER:HEADER + STRIP_COLUMNS * ns] = np.column_stack([fk, fk * mid, am, am * mid, am * mid * mid]).ravel()
     out[HEADER + STRIP_COLUMNS * ns:] = np.column_stack(
-        [a * w, w, k, eps, -1.0 / np.expm1(-2.0 * k * h)]).ravel()
+        [a * w, w, k, eps, -1.0 / np.expm1(-2.0 * k * h), np.cos(chi), np.sin(chi)]).ravel()
     return out
 
 
-def wave_loads(sb, o: int, t: float, s: float, R, depth: float, proj: float,
-               p: float, q: float, r: float):
-    """Wave force and moment (X, Y, Z, K, M, N) on the hull (N, N m; body FRD, about the CG).
+def wave_loads(sb, o: int, t: float, dn: float, de: float, R, depth: float,
+               vn: float, ve: float, vd: float, p: float, q: float, r: float):
+    """Wave force and moment on the hull and the waves' velocity at its CG.
 
     Parameters
     ----------
@@ -215,137 +270,196 @@ def wave_loads(sb, o: int, t: float, s: float, R, depth: float, proj: float,
         Offset of the block in ``sb``.
     t : float
         Time (s).
-    s : float
-        S = integral of P dt (m): theta_i = eps_i + omega_i t - k_i S at the CG.
+    dn, de : float
+        Horizontal displacement of the CG relative to the water since t = 0 (m, NED): the
+        phase at the CG is theta_i = eps_i + omega_i t - k_i (dn cos chi_i + de sin chi_i).
     R : sequence of 9 floats
         Rotation body FRD -> world NED, row-major (R[0] R[1] R[2] is the north row).
     depth : float
         Depth of the CG below the still surface (m).
-    proj : float
-        P = V . e: horizontal velocity of the CG relative to the water (m/s, NED) along the
-        propagation direction.
+    vn, ve, vd : float
+        Velocity of the CG relative to the water (m/s, NED): (vn, ve) set the strips'
+        encounter frequencies, vd (down) the second-order term of the section moving across
+        the depth gradient.
     p, q, r : float
         Body angular rates (rad/s, FRD): the strips' own velocities (omega x r_j) . e enter
         their encounter frequencies.
 
     Returns
     -------
-    tuple of 6 floats
-        (X, Y, Z, K, M, N).
+    tuple of 9 floats
+        (X, Y, Z, K, M, N) (N, N m; body FRD, about the CG) and the orbital velocity
+        (u_orb, v_orb, w_orb) of the water at the CG (m/s, body FRD).
     """
     ns, nc = int(sb[o + NS]), int(sb[o + NC])
-    ex, ey = sb[o + COS_CHI], sb[o + SIN_CHI]
     h, zc, x0, dx, k1 = sb[o + DEPTH], sb[o + Z_AXIS], sb[o + X0], sb[o + DX], sb[o + K1]
     cav = sb[o + CA_RATIO]
+    ramp = 1.0
+    tr = sb[o + RAMP_S]
+    if tr > 0.0 and t < tr:
+        ramp = 0.5 - 0.5 * math.cos(math.pi * t / tr) if t > 0.0 else 0.0
     r0, r1, r2, r3, r4, r5, r6, r7, r8 = R[0], R[1], R[2], R[3], R[4], R[5], R[6], R[7], R[8]
-    # e in the body frame (projections of the body axes on e): cx along the axis
-    cx = r0 * ex + r3 * ey
-    cy = r1 * ex + r4 * ey
-    cz = r2 * ex + r5 * ey
-    # world angular velocity (NED) and the horizontal velocity of a strip point along e:
-    # P_j = P + (omega x R (0, 0, zc)) . e + xi_j (omega x R (1, 0, 0)) . e
+    # world angular velocity (NED); the horizontal velocity of a strip point is
+    # V + omega x R (0, 0, zc) + xi_j omega x R (1, 0, 0): the axis point's (pn, pe) and the
+    # step per metre along the axis (dpn, dpe)
     wn = r0 * p + r1 * q + r2 * r
     we = r3 * p + r4 * q + r5 * r
     wd = r6 * p + r7 * q + r8 * r
-    dp_axis = (wd * r0 - wn * r6) * ey + (we * r6 - wd * r3) * ex
-    p_axis = proj + zc * ((wd * r2 - wn * r8) * ey + (we * r8 - wd * r5) * ex)
-    # depths along the axis: z_j = z_first + j dz
+    pn = vn + zc * (we * r8 - wd * r5)
+    pe = ve + zc * (wd * r2 - wn * r8)
+    dpn = we * r6 - wd * r3
+    dpe = wd * r0 - wn * r6
+    # depths along the axis: z_j = z_first + j dz; the CG's depth clipped like the strips'
     z_first = depth + r6 * x0 + r8 * zc
     dz = r6 * dx
     z_last = z_first + (ns - 1) * dz
     inside = 0.0 <= z_first <= h and 0.0 <= z_last <= h
+    zg = 0.0 if depth < 0.0 else (h if depth > h else depth)
+    derive = inside and zg == depth   # the strips' depth functions from the CG's
     hs = o + HEADER                   # strip rows
     ws = hs + STRIP_COLUMNS * ns      # wave rows
-    h0 = h1 = v0 = v1 = ah = av = 0.0
-    hf = vf = 0.0                     # the Froude-Krylov parts of h0 and v0 (acting on the axis)
-    e = bb = qe = qb = 0.0
+    # accelerations times masses: horizontal ones in world north / east (h*), vertical (v*)
+    h0n = h0e = h1n = h1e = ahn = ahe = hfn = hfe = 0.0
+    v0 = v1 = av = vf = 0.0
+    # the water's velocity at the CG (NED) and the gradient of the velocity there (symmetric)
+    un = ue = ud = 0.0
+    gnn = gne = gee = gnd = ged = gdd = 0.0
+    ep = em = qe = qi = 0.0
     for i in range(nc):
         b = ws + WAVE_COLUMNS * i
-        aw, w, k, eps, cinv = sb[b], sb[b + 1], sb[b + 2], sb[b + 3], sb[b + 4]
+        aw, w, k, eps, cinv, ex, ey = sb[b], sb[b + 1], sb[b + 2], sb[b + 3], sb[b + 4], sb[b + 5], sb[b + 6]
+        aw *= ramp
+        # e in the body frame: cx along the axis, cz down the body
+        cx = r0 * ex + r3 * ey
+        cz = r2 * ex + r5 * ey
+        thc = eps + w * t - k * (dn * ex + de * ey)
+        cc, sc = math.cos(thc), math.sin(thc)
+        # Airy kinematics at the CG
+        eg = math.exp(-k * zg)
+        bg = math.exp(-2.0 * k * (h - zg))
+        uh = aw * eg * (1.0 + bg) * cinv           # a omega F_h
+        uv = aw * eg * (1.0 - bg) * cinv           # a omega F_v
+        ua = uh * cc
+        un += ex * ua
+        ue += ey * ua
+        ud += uv * sc
+        gs = k * uh * sc                           # d u_e / d s = -d w / dz
+        gc = k * uv * cc                           # -d u_e / dz = -d w / d s
+        gnn += ex * ex * gs
+        gne += ex * ey * gs
+        gee += ey * ey * gs
+        gnd -= ex * gc
+        ged -= ey * gc
+        gdd -= gs
         # phase at the first strip and its step along the hull
-        th = eps + w * t - k * s - k * (x0 * cx + zc * cz)
+        th = thc - k * (x0 * cx + zc * cz)
         c, sn = math.cos(th), math.sin(th)
         dth = -k * dx * cx
         cd, sd = math.cos(dth), math.sin(dth)
-        wep = w - k * p_axis          # encounter frequency at the axis point xi = 0
-        kdp = k * dp_axis
+        wep = w - k * (pn * ex + pe * ey)          # encounter frequency at the axis point xi = 0
+        kdp = k * (dpn * ex + dpe * ey)
+        # e^{-k z} and e^{-k (2 h - z)} at the first strip and their steps: F_h and F_v are
+        # cinv (ep + em) and cinv (ep - em)
         if inside:
-            e = math.exp(-k * z_first)
-            bb = math.exp(-2.0 * k * (h - z_first))
+            if derive:
+                q0 = math.exp(-k * (z_first - depth))
+                ep = eg * q0
+                em = eg * bg / q0
+            else:
+                ep = math.exp(-k * z_first)
+                em = math.exp(-k * (2.0 * h - z_first))
             qe = math.exp(-k * dz)
-            qb = 1.0 / (qe * qe)
-        gf = vfi = 0.0
+            qi = 1.0 / qe
+        awc = aw * cinv
+        # strip sums of the accelerations times the masses and their first moments (the
+        # encounter frequency wep - kdp xi_j is linear in xi_j, so the loads are these sums)
+        g1 = g2 = g3 = g4 = g5 = 0.0
+        v1s = v2s = v3s = v4s = v5s = 0.0
         for j in range(ns):
             row = hs + STRIP_COLUMNS * j
-            xi, fk, am = sb[row], sb[row + 1], sb[row + 2]
+            fk, fkx, am, amx, amxx = sb[row], sb[row + 1], sb[row + 2], sb[row + 3], sb[row + 4]
             if not inside:
                 zj = z_first + j * dz
                 zj = 0.0 if zj < 0.0 else (h if zj > h else zj)
-                e = math.exp(-k * zj)
-                bb = math.exp(-2.0 * k * (h - zj))
-            g = aw * e * (1.0 + bb) * cinv * sn      # a omega F_h sin(theta_ij)
-            hv = aw * e * (1.0 - bb) * cinv * c      # a omega F_v cos(theta_ij)
-            wej = wep - kdp * xi
-            fkw, amw = fk * w, am * wej
-            wt = fkw + amw                           # transverse: rho V_j omega + m_j omega_e,ij
-            wv = fkw + amw * cav                     # the same for the vertical acceleration
-            wa = fk * (w + k1 * wej)                 # axial: rho V_j (omega + k1 omega_e,ij)
-            h0 -= g * wt
-            h1 -= xi * g * wt
-            v0 += hv * wv
-            v1 += xi * hv * wv
-            ah -= g * wa
-            av += hv * wa
-            gf += g * fk
-            vfi += hv * fk
+                ep = math.exp(-k * zj)
+                em = math.exp(-k * (2.0 * h - zj))
+            g = awc * (ep + em) * sn                 # a omega F_h sin(theta_ij)
+            hv = awc * (ep - em) * c                 # a omega F_v cos(theta_ij)
+            g1 += g * fk
+            g2 += g * am
+            g3 += g * amx
+            g4 += g * fkx
+            g5 += g * amxx
+            v1s += hv * fk
+            v2s += hv * am
+            v3s += hv * amx
+            v4s += hv * fkx
+            v5s += hv * amxx
             # next strip: angle addition and geometric steps of the depth functions
             c, sn = c * cd - sn * sd, sn * cd + c * sd
             if inside:
-                e *= qe
-                bb *= qb
-        hf -= gf * w
-        vf += vfi * w
-    # forces: the acceleration along e (h) and down (v) rotated into the body frame
-    X = cx * ah + r6 * av
-    Y = cy * h0 + r7 * v0
-    Z = cz * h0 + r8 * v0
-    N = cy * h1 + r7 * v1
+                ep *= qe
+                em *= qi
+        # transverse: rho V_j omega + m_j omega_e,ij (the vertical part with C_a,v / C_a);
+        # axial: rho V_j (omega + k1 omega_e,ij)
+        h0 = -(w * g1 + wep * g2 - kdp * g3)
+        h1 = -(w * g4 + wep * g3 - kdp * g5)
+        v0 += w * v1s + cav * (wep * v2s - kdp * v3s)
+        v1 += w * v4s + cav * (wep * v3s - kdp * v5s)
+        wk1 = w + k1 * wep
+        ah = -(wk1 * g1 - k1 * kdp * g4)
+        av += wk1 * v1s - k1 * kdp * v4s
+        vf += w * v1s
+        h0n += ex * h0
+        h0e += ey * h0
+        h1n += ex * h1
+        h1e += ey * h1
+        ahn += ex * ah
+        ahe += ey * ah
+        hfn -= ex * g1 * w
+        hfe -= ey * g1 * w
+    # forces: the world accelerations times masses rotated into the body frame (R^T)
+    X = r0 * ahn + r3 * ahe + r6 * av
+    Y = r1 * h0n + r4 * h0e + r7 * v0
+    Z = r2 * h0n + r5 * h0e + r8 * v0
+    N = r1 * h1n + r4 * h1e + r7 * v1
     # moments: the Froude-Krylov force on the axis (z_axis), the diffraction force at the CG's
     # height (module docstring)
-    M = zc * (cx * hf + r6 * vf) - (cz * h1 + r8 * v1)
-    K = -zc * (cy * hf + r7 * vf)
-    return X, Y, Z, K, M, N
+    fkx = r0 * hfn + r3 * hfe + r6 * vf
+    fky = r1 * hfn + r4 * hfe + r7 * vf
+    M = zc * fkx - (r2 * h1n + r5 * h1e + r8 * v1)
+    K = -zc * fky
+    if sb[o + SECOND_ORDER] != 0.0:
+        # convective acceleration (u . grad) u of the water (Froude-Krylov: the quadratic
+        # pressure) and the section's vertical velocity across the depth gradient (diffraction)
+        cn_ = gnn * un + gne * ue + gnd * ud
+        ce_ = gne * un + gee * ue + ged * ud
+        cd_ = gnd * un + ged * ue + gdd * ud
+        bn, be, bd = gnd * vd, ged * vd, gdd * vd
+        rv, ma = sb[o + RHO_V], sb[o + ADDED_H]
+        fx2 = rv * (r0 * cn_ + r3 * ce_ + r6 * cd_)
+        fy2 = rv * (r1 * cn_ + r4 * ce_ + r7 * cd_)
+        X += fx2 + k1 * rv * (r0 * bn + r3 * be + r6 * bd)
+        Y += fy2 + ma * (r1 * bn + r4 * be + r7 * bd)
+        Z += rv * (r2 * cn_ + r5 * ce_ + r8 * cd_) + ma * cav * (r2 * bn + r5 * be + r8 * bd)
+        K -= zc * fy2
+        M += zc * fx2
+    return (X, Y, Z, K, M, N,
+            r0 * un + r3 * ue + r6 * ud, r1 * un + r4 * ue + r7 * ud, r2 * un + r5 * ue + r8 * ud)
 
 
-def orbital_velocity(sb, o: int, t: float, s: float, R, depth: float):
+def orbital_velocity(sb, o: int, t: float, dn: float, de: float, R, depth: float):
     """Velocity of the water at the CG due to the waves (u, v, w) (m/s, body FRD).
 
-    The Airy velocities of the module docstring, u = a omega F_h cos(theta) along e and
-    w = a omega F_v sin(theta) down, summed over the components at the CG's phase theta_i =
-    eps_i + omega_i t - k_i S and depth (clipped to [0, h] as in :func:`wave_loads`), rotated
-    into the body frame with R^T.  The 6-DOF hull's hydrodynamic forces act on the velocity
+    The last three values of :func:`wave_loads` (one evaluation of the physics): the Airy
+    velocities u = a omega F_h cos(theta) along e_i and w = a omega F_v sin(theta) down,
+    summed over the components at the CG's phase and depth (clipped to [0, h]), rotated into
+    the body frame with R^T.  The 6-DOF hull's hydrodynamic forces act on the velocity
     relative to this water, nu - nu_orb (:func:`odrc.six_dof.scalar_accelerations`).
-
-    Parameters are those of :func:`wave_loads` (``R`` body FRD -> NED, row-major; ``depth`` of
-    the CG, m).  Returns a tuple of 3 floats.
+    Parameters are those of :func:`wave_loads`; returns a tuple of 3 floats.
     """
-    ns, nc = int(sb[o + NS]), int(sb[o + NC])
-    ex, ey, h = sb[o + COS_CHI], sb[o + SIN_CHI], sb[o + DEPTH]
-    z = 0.0 if depth < 0.0 else (h if depth > h else depth)
-    ws = o + HEADER + STRIP_COLUMNS * ns
-    ue = wd = 0.0
-    for i in range(nc):
-        b = ws + WAVE_COLUMNS * i
-        aw, w, k, eps, cinv = sb[b], sb[b + 1], sb[b + 2], sb[b + 3], sb[b + 4]
-        th = eps + w * t - k * s
-        e = math.exp(-k * z)
-        bb = math.exp(-2.0 * k * (h - z))
-        ue += aw * e * (1.0 + bb) * cinv * math.cos(th)
-        wd += aw * e * (1.0 - bb) * cinv * math.sin(th)
-    vn, ve = ex * ue, ey * ue
-    return (R[0] * vn + R[3] * ve + R[6] * wd,
-            R[1] * vn + R[4] * ve + R[7] * wd,
-            R[2] * vn + R[5] * ve + R[8] * wd)
+    out = wave_loads(sb, o, t, dn, de, R, depth, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    return out[6], out[7], out[8]
 
 
 def rotation_ned(psi: float, theta: float = 0.0, phi: float = 0.0) -> tuple[float, ...]:
@@ -368,11 +482,11 @@ def nominal_load_gains(sb, heading_rad: float, speed_m_s: float, depth_m: float,
 
         Y_i = Yc_i cos(theta_i) + Ys_i sin(theta_i),   N_i = Nc_i cos(theta_i) + Ns_i sin(theta_i)
 
-    with theta_i = eps_i + omega_i t - k_i S the phase at the CG (the plant's
-    ``wave_phases``).  The four gains are read off :func:`wave_loads` itself with the
-    component alone at theta = 0 (cos) and theta = pi / 2 (sin): the load is computed in one
-    place, and the design's disturbance model (``odrc.design``, E of the exosystem) is the
-    plant's strip theory linearised about the nominal pose and speed.
+    with theta_i = eps_i + omega_i t - k_i e_i . p the phase at the CG (the plant's
+    ``wave_phases``).  The four gains are read off :func:`wave_loads` itself (its second-order
+    term off) with the component alone at theta = 0 (cos) and theta = pi / 2 (sin): the load
+    is computed in one place, and the design's disturbance model (``odrc.design``, E of the
+    exosystem) is the plant's strip theory linearised about the nominal pose and speed.
 
     Parameters
     ----------
@@ -402,16 +516,19 @@ def nominal_load_gains(sb, heading_rad: float, speed_m_s: float, depth_m: float,
     ws = o + HEADER + STRIP_COLUMNS * ns
     one = np.array(sb[o:ws + WAVE_COLUMNS])      # header and strips, room for one component
     one[NC] = 1.0
+    one[SECOND_ORDER] = 0.0                     # the linearisation
+    one[RAMP_S] = 0.0                           # of the full sea
     R = rotation_ned(heading_rad)
-    proj = speed_m_s * (math.cos(heading_rad) * sb[o + COS_CHI] + math.sin(heading_rad) * sb[o + SIN_CHI])
+    vn, ve = speed_m_s * math.cos(heading_rad), speed_m_s * math.sin(heading_rad)
     out = np.zeros((4, nc))
     for i in range(nc):
         one[ws - o:] = sb[ws + WAVE_COLUMNS * i:ws + WAVE_COLUMNS * (i + 1)]
         for col, phase in ((0, 0.0), (1, 0.5 * math.pi)):
-            one[ws - o + 3] = phase                # eps: theta = eps at t = 0, S = 0
-            _, Y, _, _, _, N = wave_loads(one, 0, 0.0, 0.0, R, depth_m, proj, 0.0, 0.0, 0.0)
+            one[ws - o + EPS_COLUMN] = phase       # eps: theta = eps at t = 0 at the origin
+            load = wave_loads(one, 0, 0.0, 0.0, 0.0, R, depth_m, vn, ve, 0.0, 0.0, 0.0, 0.0)
+            Y, N = load[1], load[5]
             if relative_sway is not None:
-                v_orb = orbital_velocity(one, 0, 0.0, 0.0, R, depth_m)[1]
+                v_orb = load[7]
                 Y -= relative_sway[0] * v_orb
                 N -= relative_sway[1] * v_orb
             out[col, i], out[2 + col, i] = Y, N

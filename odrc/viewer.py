@@ -55,14 +55,15 @@ class SeaSurface:
     ----------
     amplitudes_m : (N,) elevation amplitudes a_i (m); zeros draw a flat sea
     wave_numbers_rad_m : (N,) k_i (rad/m)
-    direction_rad : chi, the direction the waves travel to (rad, NED)
+    direction_rad : chi, the direction the waves travel to (rad, NED): one float for every
+        component (long-crested), or (N,) one per component (short-crested)
     cells : cells along each side
     span_m : side of the square (m)
     """
 
     amplitudes_m: np.ndarray
     wave_numbers_rad_m: np.ndarray
-    direction_rad: float
+    direction_rad: float | np.ndarray
     cells: int = 40
     span_m: float = 80.0
     _scale: float = field(init=False, repr=False, default=1.0)
@@ -72,8 +73,14 @@ class SeaSurface:
         k = np.asarray(self.wave_numbers_rad_m, dtype=float).reshape(-1)
         if a.size != k.size:
             raise ConfigError(f"sea surface: {a.size} amplitudes for {k.size} wave numbers")
+        chi = np.asarray(self.direction_rad, dtype=float)
+        if chi.ndim == 0:
+            chi = float(chi)
+        elif chi.shape != a.shape:
+            raise ConfigError(f"sea surface: {chi.size} directions for {a.size} components")
         object.__setattr__(self, "amplitudes_m", a)
         object.__setattr__(self, "wave_numbers_rad_m", k)
+        object.__setattr__(self, "direction_rad", chi)
         object.__setattr__(self, "cells", int(self.cells))
         # colour scale: twice the standard deviation of eta (sqrt(sum a_i^2 / 2)), about H1/3 / 2
         object.__setattr__(self, "_scale", 2.0 * math.sqrt(0.5 * float(np.sum(a * a))) or 1.0)
@@ -113,6 +120,9 @@ def sea_of_run(plant: Any, sc: Scenario | None = None, sea: Any = None) -> SeaSu
     "none" and "fixed" the plant has kappa_i = 0 (a sea standing at the hull), and the drawn
     sea takes k_i = wave_number(omega_i, seabed depth), the finite-depth dispersion relation,
     so that its pattern in space has the waves' real length.
+
+    Directions: the config's ``component_directions_rad``, one per component (all the mean
+    direction for a long-crested sea).
     """
     from .plant import kernel
 
@@ -128,7 +138,7 @@ def sea_of_run(plant: Any, sc: Scenario | None = None, sea: Any = None) -> SeaSu
         k = wave_number(np.asarray(wv.frequencies_rad_s, dtype=float), cfg.seabed_depth_m)
     if a.size != n or k.size != n:
         raise ConfigError(f"sea surface: {a.size} amplitudes and {k.size} wave numbers for {n} wave components")
-    return SeaSurface(a, k, float(wv.direction_rad))
+    return SeaSurface(a, k, wv.component_directions_rad)
 
 
 def _amplitudes_from_scenario(sc: Scenario | None, sea: Any, n: int) -> np.ndarray:
@@ -144,8 +154,10 @@ def _amplitudes_from_scenario(sc: Scenario | None, sea: Any, n: int) -> np.ndarr
         return np.zeros(n)
     if w["load"] == "elevation":
         return sea.amplitude_scale * np.asarray(sea.gains, dtype=float)
+    # the unit gains exactly as build_sea computed the gains: per-component angles, finite depth
     unit = waves.froude_krylov_gains(sea.omega, np.ones(n), w["load_depth_m"], HULL_MASS_KG / RHO_SEAWATER_KG_M3,
-                                     encounter_angle_rad=sea.direction_rad - nominal_heading_rad(sc))
+                                     encounter_angle_rad=sea.encounter_angles(nominal_heading_rad(sc)),
+                                     water_depth_m=sc.sections["plant"]["seabed_depth_m"])
     with np.errstate(divide="ignore", invalid="ignore"):
         return np.where(unit != 0.0, sea.amplitude_scale * np.asarray(sea.gains, dtype=float) / unit, 0.0)
 

@@ -73,10 +73,11 @@ def deep_water_wave_number(omega: np.ndarray | float, g: float = GRAVITY_M_S2) -
 
 
 def encounter_frequency(omega: np.ndarray | float, wave_number_rad_m: np.ndarray | float, speed_m_s: float,
-                        encounter_angle_rad: float) -> np.ndarray:
+                        encounter_angle_rad: np.ndarray | float) -> np.ndarray:
     """omega_e = omega - k U cos(beta) (rad/s) for a vehicle at speed U and encounter angle beta.
 
-    beta = wave direction - heading (0 following sea, pi head sea), as in :mod:`odrc.waves`.
+    beta = wave direction - heading (0 following sea, pi head sea), as in :mod:`odrc.waves`:
+    one angle, or one per component (a short-crested sea), broadcast against omega.
     With the deep-water k = omega^2 / g this is :func:`odrc.waves.encounter_frequency`;
     in shallow water k is larger at the same omega, so the Doppler shift is larger too.
     """
@@ -137,17 +138,19 @@ def orbital_amplitudes(omega: np.ndarray | float, amplitude_m: np.ndarray | floa
 
 
 def surface_elevation(phases_rad: np.ndarray | float, wave_number_rad_m: np.ndarray | float,
-                      amplitude_m: np.ndarray | float, direction_rad: float,
+                      amplitude_m: np.ndarray | float, direction_rad: np.ndarray | float,
                       north_m: np.ndarray | float, east_m: np.ndarray | float) -> np.ndarray:
-    """Free-surface elevation eta (m, up) of a sum of long-crested Airy components around a point.
+    """Free-surface elevation eta (m, up) of a sum of Airy components around a point.
 
-    eta(p) = sum_i a_i cos(theta_i - k_i (p - p_ref) . e),   e = (cos chi, sin chi)
+    eta(p) = sum_i a_i cos(theta_i - k_i (p - p_ref) . e_i),   e_i = (cos chi_i, sin chi_i)
 
     (e.g. Faltinsen 1990, eqs. (2.1) and (2.7); Dean & Dalrymple 1991, ch. 3: the linear
     elevation a cos(omega t - k x + eps) summed over components), with theta_i the phase of
     component i at the reference point p_ref (the plant's :meth:`odrc.plant.Plant.wave_phases`
     at the hull, eps_i + omega_i t - k_i S) and (north, east) = p - p_ref in NED.  A point
-    down-wave of p_ref (larger (p - p_ref) . e) sees the crest later: the waves travel along e.
+    down-wave of p_ref (larger (p - p_ref) . e_i) sees the crest later: the waves travel along
+    e_i.  One chi for all components is a long-crested sea, one per component a short-crested
+    one.
 
     Parameters
     ----------
@@ -157,8 +160,9 @@ def surface_elevation(phases_rad: np.ndarray | float, wave_number_rad_m: np.ndar
         k_i (rad/m), >= 0 (from :func:`wave_number`; 0 makes the component uniform in space).
     amplitude_m : (N,) array_like
         Elevation amplitudes a_i (m).
-    direction_rad : float
-        chi, the direction the waves propagate to (rad, NED: 0 north, pi/2 east).
+    direction_rad : float or (N,) array_like
+        chi_i, the direction the waves propagate to (rad, NED: 0 north, pi/2 east): one for
+        every component, or one per component.
     north_m, east_m : array_like
         Offsets of the points from p_ref (m), broadcast against each other; any shape.
 
@@ -174,6 +178,13 @@ def surface_elevation(phases_rad: np.ndarray | float, wave_number_rad_m: np.ndar
         raise ConfigError(f"surface_elevation: phases, wave numbers and amplitudes must be 1-D of one length, "
                           f"got shapes {th.shape}, {k.shape} and {a.shape}")
     dn, de = np.broadcast_arrays(np.asarray(north_m, dtype=float), np.asarray(east_m, dtype=float))
-    along = dn * np.cos(direction_rad) + de * np.sin(direction_rad)          # (p - p_ref) . e
-    arg = th[:, None] - k[:, None] * along.reshape(1, -1)                      # (N, points)
-    return (a @ np.cos(arg)).reshape(along.shape)
+    chi = np.asarray(direction_rad, dtype=float)
+    if chi.ndim == 0:
+        along = (dn * np.cos(chi) + de * np.sin(chi)).reshape(1, -1)           # (p - p_ref) . e, (1, points)
+    elif chi.shape == th.shape:
+        along = np.cos(chi)[:, None] * dn.reshape(1, -1) + np.sin(chi)[:, None] * de.reshape(1, -1)  # (N, points)
+    else:
+        raise ConfigError(f"surface_elevation: direction_rad must be one angle or one per component "
+                          f"({th.size}), got shape {chi.shape}")
+    arg = th[:, None] - k[:, None] * along                                     # (N, points)
+    return (a @ np.cos(arg)).reshape(dn.shape)

@@ -1,4 +1,8 @@
-"""Irregular long-crested sea: spectra (10), components (11), encounter frequency, exosystem (13)-(15).
+"""Irregular sea: spectra (10), components (11), directional spreading, encounter frequency,
+exosystem (13)-(15).
+
+The sea is long-crested (every component travels one way) unless a directional spreading
+gives each component its own direction (:func:`cos_power_directions`, a short-crested sea).
 
 Conventions
 -----------
@@ -22,6 +26,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from scipy.special import betaincinv, gamma as gamma_function
 
 from .errors import ConfigError, check_range
 from .model import GRAVITY_M_S2
@@ -90,15 +96,112 @@ def jonswap(omega: np.ndarray, significant_height_m: float, peak_frequency_rad_s
     return np.where(omega > 0, (1.0 - 0.287 * np.log(gamma)) * pm * peak, 0.0)
 
 
-def encounter_frequency(omega: np.ndarray, speed_m_s: float, encounter_angle_rad: float,
+def encounter_frequency(omega: np.ndarray, speed_m_s: float, encounter_angle_rad: np.ndarray | float,
                         g: float = GRAVITY_M_S2) -> np.ndarray:
     """Frequency of encounter omega_e = omega - omega^2 U / g cos(beta) (rad/s), below eq. (11).
 
-    Note omega_e can be negative or zero in following seas at speed; callers that build an
-    exosystem take its magnitude (the oscillator only sees omega_e^2).
+    ``encounter_angle_rad``: one beta, or one per component (a short-crested sea), broadcast
+    against ``omega``.  Note omega_e can be negative or zero in following seas at speed;
+    callers that build an exosystem take its magnitude (the oscillator only sees omega_e^2).
     """
     omega = np.asarray(omega, dtype=float)
     return omega - omega**2 * speed_m_s / g * np.cos(encounter_angle_rad)
+
+
+def cos_power_normalisation(exponent: float) -> float:
+    """C(n) = Gamma(1 + n/2) / (sqrt(pi) Gamma(1/2 + n/2)) of the cos-power spreading function.
+
+    The constant that makes C(n) cos^n(theta) integrate to 1 over |theta| <= pi/2
+    (DNV-RP-C205, 2010, sec. 3.5.8, the directional spreading of short-crested seas; see
+    :func:`cos_power_spreading`).
+    """
+    n = check_range("wave.spreading_exponent", exponent, 0.0, None, low_open=True)
+    return float(gamma_function(1.0 + 0.5 * n) / (math.sqrt(math.pi) * gamma_function(0.5 + 0.5 * n)))
+
+
+def cos_power_spreading(theta_rad: np.ndarray | float, mean_direction_rad: float,
+                        exponent: float) -> np.ndarray:
+    """Directional spreading function D(theta) = C(n) cos^n(theta - theta0) (1/rad), 0 beyond pi/2.
+
+    The short-crested sea's spectrum is S(omega, theta) = S(omega) D(theta - theta0)
+    (DNV-RP-C205, 2010, sec. 3.5.8: "Directional distribution of wind sea and swell";
+    n = 2 for wind sea, n >= 6 for swell), C(n) from :func:`cos_power_normalisation`.
+
+    Parameters
+    ----------
+    theta_rad : array_like
+        Propagation directions theta (rad, NED).
+    mean_direction_rad : float
+        theta0, the main (mean) direction of propagation (rad, NED).
+    exponent : float
+        n > 0.
+    """
+    c = cos_power_normalisation(exponent)
+    x = np.asarray(theta_rad, dtype=float) - float(mean_direction_rad)
+    x = np.remainder(x + np.pi, 2.0 * np.pi) - np.pi          # wrapped to [-pi, pi)
+    inside = np.abs(x) <= 0.5 * np.pi
+    return np.where(inside, c * np.abs(np.cos(x)) ** float(exponent), 0.0)
+
+
+def cos_power_quantile(q: np.ndarray | float, exponent: float) -> np.ndarray:
+    """F^-1(q): the offset x from the mean direction (rad, |x| <= pi/2) below which a fraction q
+    of the cos-power spreading's energy lies, F(x) = int_{-pi/2}^{x} C(n) cos^n(t) dt.
+
+    With u = sin^2 x the spreading becomes a Beta(1/2, (n + 1)/2) distribution of u, so
+    F(x) = 1/2 + sign(x) I_{sin^2 x}(1/2, (n + 1)/2) / 2 with I the regularised incomplete beta
+    function, and x = sign(q - 1/2) arcsin(sqrt(I^-1(|2 q - 1|))) (``scipy.special.betaincinv``,
+    exact to rounding).
+
+    Parameters
+    ----------
+    q : array_like
+        Fractions in [0, 1].
+    exponent : float
+        n > 0 of :func:`cos_power_spreading`.
+    """
+    n = check_range("wave.spreading_exponent", exponent, 0.0, None, low_open=True)
+    q = np.asarray(q, dtype=float)
+    if np.any(~np.isfinite(q)) or np.any((q < 0.0) | (q > 1.0)):
+        raise ConfigError("cos_power_quantile: expected fractions q in [0, 1]")
+    u = betaincinv(0.5, 0.5 * (n + 1.0), np.abs(2.0 * q - 1.0))
+    return np.sign(q - 0.5) * np.arcsin(np.sqrt(u))
+
+
+def cos_power_directions(n_components: int, mean_direction_rad: float, exponent: float,
+                         rng: np.random.Generator) -> np.ndarray:
+    """One propagation direction per frequency component of a short-crested sea (rad, NED).
+
+    The "single direction per frequency" discretisation of S(omega, theta) = S(omega)
+    D(theta - theta0): component i keeps its frequency and amplitude (the N components of the
+    long-crested sea, so no phase locking of components that share a frequency) and travels in
+    chi_i.  The N directions are the mid-quantiles theta0 + F^-1((j + 1/2) / N), j = 0 .. N-1,
+    of the cos-power spreading D of :func:`cos_power_spreading` (DNV-RP-C205, 2010, sec.
+    3.5.8; :func:`cos_power_quantile`), so that the set of directions has the distribution of
+    D (mean theta0, all within theta0 +- pi/2), assigned to the frequencies in the random
+    order ``rng.permutation(N)``.
+
+    Parameters
+    ----------
+    n_components : int
+        N >= 0.
+    mean_direction_rad : float
+        theta0 (rad, NED), the mean direction of propagation.
+    exponent : float
+        n of the spreading, [1, 50]: 2 for wind sea, >= 6 for swell.
+    rng : numpy.random.Generator
+        Draws the permutation (one ``permutation`` call).
+
+    Returns
+    -------
+    ndarray (N,)
+        chi_i, in the frequencies' order.
+    """
+    n = int(n_components)
+    if n < 0 or n != n_components:
+        raise ConfigError(f"wave.components = {n_components!r}: expected an integer >= 0")
+    check_range("wave.spreading_exponent", exponent, 1.0, 50.0)
+    offsets = cos_power_quantile((np.arange(n) + 0.5) / max(n, 1), exponent)
+    return float(mean_direction_rad) + offsets[rng.permutation(n)]
 
 
 @dataclass(frozen=True)
@@ -129,13 +232,14 @@ class WaveComponents:
 
 
 def discretise_spectrum(spectrum: np.ndarray | None, omega_min: float, omega_max: float, n: int,
-                        seed: int | None, *, significant_height_m: float | None = None,
+                        seed: int | np.random.Generator | None, *, significant_height_m: float | None = None,
                         kind: str = "pm", gamma: float = 3.3,
                         peak_frequency_rad_s: float | None = None) -> WaveComponents:
     """Split a spectrum into ``n`` equal bins on [omega_min, omega_max] with seeded phases, eq. (11).
 
     Either pass ``spectrum`` (a callable omega -> S) or ``kind`` ("pm" or "jonswap") with
-    ``significant_height_m``.  Phases come from ``numpy.random.default_rng(seed)``.
+    ``significant_height_m``.  Phases come from ``numpy.random.default_rng(seed)``: one
+    ``uniform`` draw of n values; a Generator passed as ``seed`` is used (and advanced) as it is.
     """
     n = int(n)
     if n < 1:
@@ -211,7 +315,7 @@ def exosystem_state(t: np.ndarray | float, frequencies_rad_s: np.ndarray,
 def froude_krylov_gains(omega: np.ndarray, amplitude_m: np.ndarray, depth_m: float,
                         displaced_volume_m3: float, rho_kg_m3: float = 1025.0,
                         added_mass_coefficient: float = 1.0, g: float = GRAVITY_M_S2,
-                        encounter_angle_rad: float = math.pi / 2,
+                        encounter_angle_rad: np.ndarray | float = math.pi / 2,
                         water_depth_m: float | None = None) -> np.ndarray:
     """Sway force per wave component (N) on a small submerged body: the Morison inertia term.
 
@@ -222,7 +326,8 @@ def froude_krylov_gains(omega: np.ndarray, amplitude_m: np.ndarray, depth_m: flo
     (:func:`odrc.wave_kinematics.depth_factors`); ``water_depth_m = None`` is deep water,
     k_i = omega_i^2 / g and F_h = exp(-k_i z), the limit of the former for k h -> inf.  beta
     is the encounter angle (0 following, pi/2 beam, pi head seas), so head and following
-    seas push the hull sideways only little.  This gives the coefficient model's d (a force,
+    seas push the hull sideways only little; one angle for all components, or an (N,) array
+    of one per component (a short-crested sea, beta_i = chi_i - psi).  This gives the coefficient model's d (a force,
     as in eq. (3)) a physical scale; the paper's printed model uses its own gains instead.
     """
     omega = np.asarray(omega, dtype=float)
@@ -231,5 +336,9 @@ def froude_krylov_gains(omega: np.ndarray, amplitude_m: np.ndarray, depth_m: flo
         factor = np.exp(-k * depth_m)
     else:
         factor, _ = depth_factors(wave_number(omega, water_depth_m, g), depth_m, water_depth_m)
+    if np.ndim(encounter_angle_rad) == 0:
+        beam = abs(math.sin(float(encounter_angle_rad)))
+    else:
+        beam = np.abs(np.sin(np.asarray(encounter_angle_rad, dtype=float)))
     return rho_kg_m3 * displaced_volume_m3 * (1.0 + added_mass_coefficient) * omega**2 \
-        * np.asarray(amplitude_m, dtype=float) * factor * abs(math.sin(encounter_angle_rad))
+        * np.asarray(amplitude_m, dtype=float) * factor * beam

@@ -31,7 +31,8 @@ DURATION_S = 20.0
 def beam_sea_link(tmp_path_factory):
     out = tmp_path_factory.mktemp("hil6")
     sc = load_scenario("rough").with_overrides({"model": {"dof": 6},
-                                                 "wave": {"significant_height_m": 4.0, "direction_deg": 90.0}})
+                                                 "wave": {"significant_height_m": 4.0, "direction_deg": 90.0,
+                                                          "spreading": "none"}})
     cfg = BridgeConfig(port=0, lockstep="strict", strict_timeout_s=2.0, speed_factor=math.inf, connect_timeout_s=20.0,
                        log_period_s=0.004, handshake_wait_s=0.0, first_actuator_wait_s=2.0,
                        noise=SensorNoise.none(), baro="height")

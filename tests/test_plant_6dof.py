@@ -136,7 +136,7 @@ def run_logged(cfg, logic, t_end, per_control=10):
     at every physics step."""
     keys = ("t", "x", "y", "z", "roll", "pitch", "psi_unwrapped", "u", "v", "w", "p", "q", "r")
     log, t_fine, rudder_fine, S = fly_logged(cfg, logic, t_end, lambda m: {k: getattr(m, k) for k in keys},
-                                             per_control, at_end=lambda plant: plant._hydro.S)
+                                             per_control, at_end=lambda plant: plant.water_displacement())
     return log, (lambda s: float(np.interp(s, t_fine, rudder_fine))), S
 
 
@@ -150,8 +150,9 @@ def compare_with_reference(cfg, logic, t_end=100.0, strip=False):
         wv = cfg.wave
         ca, cv = diffraction_coefficients(params)
         block = strip_parameters(neutral_spheroid(), wv.amplitudes_m, wv.frequencies_rad_s, wv.phases_rad,
-                                 wv.direction_rad, cfg.seabed_depth_m, n_strips=wv.strips, z_axis_m=-BG,
-                                 added_mass_coefficient=ca, vertical_added_mass_coefficient=cv)
+                                 wv.component_directions_rad, cfg.seabed_depth_m, n_strips=wv.strips, z_axis_m=-BG,
+                                 added_mass_coefficient=ca, vertical_added_mass_coefficient=cv,
+                                 ramp_s=wv.effective_ramp_s)
     ref = reference_6dof(params, log["t"], rudder, eta0=(0.0, 0.0, cfg.start_depth_m, 0.0, 0.0, cfg.psi0_rad),
                          nu0=(cfg.speed_m_s, cfg.v0_m_s, 0.0, 0.0, 0.0, cfg.r0_rad_s), strip_block=block)
     got = np.column_stack([log[k] for k in ("x", "y", "z", "roll", "pitch", "psi_unwrapped")])
@@ -187,7 +188,8 @@ def test_mujoco_6dof_matches_reference_strip_sea():
     log, ref, err_eta, err_nu, S = compare_with_reference(cfg, zigzag(10 * DEG, -1.0), strip=True)
     print("strip sea: max errors eta", err_eta, "nu", err_nu)
     assert_close(err_eta, err_nu)
-    assert abs(S - ref.S[-1]) < 1e-5
+    # no current: the displacement relative to the water is the position (the reference's phases)
+    np.testing.assert_allclose(S, [log["x"][-1], log["y"][-1]], rtol=0.0, atol=1e-12)
     assert np.max(np.abs(log["roll"])) > 1e-3 and np.max(np.abs(log["pitch"])) > 1e-4
     assert np.max(np.abs(log["z"] - cfg.start_depth_m)) > 1e-3
 
@@ -258,7 +260,7 @@ def test_beam_sea_4m_roll_pitch_heave_in_the_log(tmp_path):
     from odrc.runner import run_scenario
     from odrc.scenario import load_scenario
     sc = load_scenario("rough").with_overrides({
-        "wave": {"significant_height_m": 4.0, "direction_deg": 90.0, "components": 30},
+        "wave": {"significant_height_m": 4.0, "direction_deg": 90.0, "components": 30, "spreading": "none"},
         "reference": {"heading_deg": 0.0}, "run": {"duration_s": 600.0}, "current": {"speed_m_s": 0.0}})
     assert sc.dof == 6
     res = run_scenario(sc, controller="pid", out_dir=tmp_path, plots=False, progress=False)
@@ -275,6 +277,10 @@ def test_beam_sea_4m_roll_pitch_heave_in_the_log(tmp_path):
         print(f"beam sea 4 m: {name} max |x - mean| {amp:.4g}, significant amplitude {sig:.4g}, "
               f"mean {np.mean(x[keep]):.4g}")
         assert lo < amp < hi, (name, amp)
+    # no mean sinkage (the second-order wave load and the depth hold's integral action): the
+    # mean depth after the start stays within 0.5 m of the 5 m the depth hold holds
+    assert abs(np.mean(z[keep]) - 5.0) < 0.5, np.mean(z[keep])
+    assert np.min(z) > 1.0                         # the hull stays under water
     fs = 1.0 / (t[1] - t[0])
     f, s = welch(roll[keep], fs=fs, nperseg=4096)
     w_peak = 2 * math.pi * f[np.argmax(s)]
@@ -435,3 +441,29 @@ def test_shallow_never_touches_the_seabed(tmp_path):
     print(f"shallow 300 s: minimum keel clearance {clearance.min():.4g} m, depth {z.min():.4g} .. {z.max():.4g} m "
           f"(mean {z.mean():.4g}), max |pitch| {np.max(np.abs(pitch)):.4g} rad")
     assert clearance.min() > 0.0
+
+
+def test_depth_hold_integral_action_removes_the_offset_of_a_steady_load():
+    """A hull 300 N heavy (net buoyancy -300 N, a steady vertical load like the waves' mean
+    suction) in calm water at u0: the depth hold's integral action brings it back to its depth
+    (the last 100 s of 400 s within 5 cm of 5 m); the PD law alone (K_i = 0, the reference
+    integration of the same equations) holds it with a steady offset of more than 0.5 m."""
+    from odrc.plant import load_model
+    from odrc.plant.kernel import six_dof_hull
+    from odrc.six_dof import six_dof_params
+    cfg = six_cfg(net_buoyancy_n=-300.0)
+    with Plant(cfg) as plant:
+        depths = []
+        for _ in range(4000):
+            plant.step(0.0, 25)
+            depths.append(plant.measurement().z)
+    depths = np.array(depths)
+    assert np.max(np.abs(depths[-1000:] - cfg.start_depth_m)) < 0.05, depths[-1000:].max()
+    assert np.max(depths) > cfg.start_depth_m + 0.05          # it was pushed off first
+    hull = six_dof_hull(cfg, load_model(cfg))
+    pd = six_dof_params(speed_m_s=hull.speed_m_s, bg_m=hull.bg_m, mass_kg=hull.mass_kg,
+                        inertia_kg_m2=tuple(hull.inertia_kg_m2), net_buoyancy_n=-300.0,
+                        depth_hold_m=cfg.start_depth_m, depth_integral_gain=0.0)
+    ref = reference_6dof(pd, np.linspace(0.0, 400.0, 401), lambda t: 0.0,
+                         eta0=(0.0, 0.0, cfg.start_depth_m, 0.0, 0.0, 0.0))
+    assert ref.eta[-1, 2] - cfg.start_depth_m > 0.5

@@ -86,7 +86,7 @@ def trajectory(cfg, logic, t_end, per_control=10):
         hy, d = plant._hydro, plant.data
         n_control = int(round(t_end / (plant.dt * per_control)))
         state = lambda: np.concatenate([d.qpos, d.qvel, d.act, d.qacc, d.qfrc_applied,  # noqa: E731
-                                        [d.time, hy.state[kernel.PSI_U], hy.S, hy.d]])
+                                        [d.time, hy.state[kernel.PSI_U], *plant.water_displacement(), hy.d]])
         for k in range(n_control):
             cmd = logic(plant.measurement())
             if k % 2:   # several physics steps per call: compared at the end of the call
@@ -211,12 +211,12 @@ def test_one_evaluation_equals_python_at_random_states(kind):
             hy.set_currents(rng.normal(0.0, 0.5, 6).tolist())
             for stage in (None, 0, 1, 2, 3):
                 st = hy.state
-                st[kernel.S], st[kernel.SN], st[kernel.SE] = rng.normal(0.0, 10.0), rng.normal(), rng.normal()
+                st[kernel.IN], st[kernel.IE] = rng.normal(0.0, 10.0, 2)
+                st[kernel.SN], st[kernel.SE] = rng.normal(), rng.normal()
                 st[kernel.T_K] = d.time + rng.uniform(-1.0, 1.0)
                 st[kernel.CMD], st[kernel.PENDING] = rng.uniform(-0.5, 0.5), float(rng.integers(0, 2))
                 st[kernel.K], st[kernel.NCUR] = float(rng.integers(0, 3)), 3.0
                 st[kernel.STAGE] = -1.0 if stage is None else stage
-                hy._buf[kernel.PROJ:kernel.PROJ + 4] = [0.1, -0.2, 0.3, 0.0]
                 before = hy._buf.copy()
                 out = []
                 for cb in (hy.python_callback, hy._cfunc.ctypes):

@@ -82,7 +82,8 @@ def test_nominal_gains_match_the_plant_load_on_a_straight_run():
     """Y and N the planar plant computes at zero rudder, fitted on sum g cos(theta), sum g
     sin(theta) (the fit of the issue's measurement), against the same fit of the design's H w
     (the design of the planar plant: strip load only)."""
-    sc = load_scenario("moderate").with_overrides({"model": {"dof": 3}})
+    # the full sea from t = 0 (no ramp-in): the fit is over the first 12 s
+    sc = load_scenario("moderate").with_overrides({"model": {"dof": 3}, "wave": {"ramp_s": 0.0}})
     Y, N, Yd, Nd, C, S = _straight_run(sc, relative=False)
     for meas, model in ((Y, Yd), (N, Nd)):
         cm, cd = _fit(meas, C, S), _fit(model, C, S)
@@ -102,7 +103,7 @@ def test_nominal_gains_include_the_relative_velocity_forcing_with_six_dof():
     pitches (up to 0.12 rad) and so changes depth by up to 2 m in 12 s, which changes the load by
     the depth factor exp(-k dz); a tenth of the sea keeps the hull near the nominal pose (the
     loads are linear in the amplitude, the fits are relative)."""
-    sc = load_scenario("moderate").with_overrides({"wave": {"significant_height_m": 0.2}})
+    sc = load_scenario("moderate").with_overrides({"wave": {"significant_height_m": 0.2, "ramp_s": 0.0}})
     assert sc.dof == 6
     Y, N, Yd, Nd, C, S = _straight_run(sc, relative=True)
     for meas, model in ((Y, Yd), (N, Nd)):

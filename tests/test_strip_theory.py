@@ -16,7 +16,8 @@ from odrc import wave_kinematics as wk
 from odrc.errors import ConfigError
 from odrc.hull_geometry import lamb_coefficients, neutral_spheroid
 from odrc.model import GRAVITY_M_S2, RHO_SEAWATER_KG_M3, coefficient_model, printed_model
-from odrc.strip_theory import nominal_load_gains, orbital_velocity, rotation_ned, strip_parameters, wave_loads
+from odrc.strip_theory import (EPS_COLUMN, SECOND_ORDER, WAVE_COLUMNS, nominal_load_gains, orbital_velocity,
+                                rotation_ned, strip_parameters, wave_loads)
 from odrc.waves import froude_krylov_gains
 
 HULL = neutral_spheroid()
@@ -24,8 +25,12 @@ V = HULL.volume_m3
 RHO = RHO_SEAWATER_KG_M3
 
 
-def loads(block, t=0.0, s=0.0, psi=0.0, theta=0.0, phi=0.0, depth=5.0, proj=0.0, rates=(0.0, 0.0, 0.0)):
-    return np.array(wave_loads(block.tolist(), 0, t, s, rotation_ned(psi, theta, phi), depth, proj, *rates))
+def loads(block, t=0.0, dn=0.0, de=0.0, psi=0.0, theta=0.0, phi=0.0, depth=5.0, vel=(0.0, 0.0, 0.0),
+          rates=(0.0, 0.0, 0.0), second_order=False):
+    """(X, Y, Z, K, M, N) of wave_loads; the linear load unless ``second_order`` (the block's flag)."""
+    b = block.tolist()
+    b[SECOND_ORDER] = 1.0 if second_order else 0.0
+    return np.array(wave_loads(b, 0, t, dn, de, rotation_ned(psi, theta, phi), depth, *vel, *rates)[:6])
 
 
 def potential(a, w, k, h, eps, chi, t, north, east, z):
@@ -81,10 +86,10 @@ def test_orbital_velocity_is_the_gradient_of_the_potential(pose):
     """orbital_velocity at the CG = R^T grad(phi) there, differentiated numerically (rel 1e-6),
     two components summed; depths outside the water column are clipped like wave_loads'."""
     comps = ((0.7, 0.8, 0.3), (0.4, 1.3, 2.0))
-    h, chi, depth, t, S = 8.0, 1.1, 4.0, 2.1, 0.0
+    h, chi, depth, t = 8.0, 1.1, 4.0, 2.1
     block = strip_parameters(HULL, [c[0] for c in comps], [c[1] for c in comps], [c[2] for c in comps], chi, h)
     R = rotation_ned(*pose)
-    got = np.array(orbital_velocity(block.tolist(), 0, t, S, R, depth))
+    got = np.array(orbital_velocity(block.tolist(), 0, t, 0.0, 0.0, R, depth))
     d = 1e-4
     vel = np.zeros(3)
     for a, w, eps in comps:
@@ -94,8 +99,8 @@ def test_orbital_velocity_is_the_gradient_of_the_potential(pose):
                 (f(0, 0, depth + d) - f(0, 0, depth - d)) / (2 * d)]
     want = np.array(R).reshape(3, 3).T @ vel
     np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-8)
-    above = np.array(orbital_velocity(block.tolist(), 0, t, S, R, -1.0))
-    assert np.array_equal(above, np.array(orbital_velocity(block.tolist(), 0, t, S, R, 0.0)))
+    above = np.array(orbital_velocity(block.tolist(), 0, t, 0.0, 0.0, R, -1.0))
+    assert np.array_equal(above, np.array(orbital_velocity(block.tolist(), 0, t, 0.0, 0.0, R, 0.0)))
 
 
 def test_long_beam_wave_heels_the_hull_with_the_froude_krylov_force_only():
@@ -136,9 +141,9 @@ def test_nominal_gains_add_the_relative_sway_forcing():
     R = rotation_ned(0.2)
     for i in range(3):
         one = strip_parameters(HULL, [[0.5, 0.8, 0.3][i]], w[i:i + 1], [0.0], math.radians(70), 30.0, z_axis_m=-0.02)
-        vc = orbital_velocity(one.tolist(), 0, 0.0, 0.0, R, 5.0)[1]
-        one[-2] = 0.5 * math.pi                             # eps of the single component
-        vs = orbital_velocity(one.tolist(), 0, 0.0, 0.0, R, 5.0)[1]
+        vc = orbital_velocity(one.tolist(), 0, 0.0, 0.0, 0.0, R, 5.0)[1]
+        one[-WAVE_COLUMNS + EPS_COLUMN] = 0.5 * math.pi     # eps of the single component
+        vs = orbital_velocity(one.tolist(), 0, 0.0, 0.0, 0.0, R, 5.0)[1]
         np.testing.assert_allclose(rel[:, i] - base[:, i], [-yv * vc, -yv * vs, -nv * vc, -nv * vs], rtol=1e-12, atol=1e-9)
     assert np.all(np.abs(rel - base)[0] > 1.0)
 
@@ -219,7 +224,7 @@ def test_oblique_long_wave_yaw_moment_is_the_slender_body_formula(n_strips, rtol
 def test_beam_sea_over_a_symmetric_hull_gives_no_yaw_moment():
     w = np.array([0.5, 0.9, 1.4])
     block = strip_parameters(HULL, [1.0, 0.5, 0.2], w, [0.1, 2.0, 4.0], math.pi / 2, 20.0)
-    out = np.array([loads(block, t=t, proj=0.3) for t in np.linspace(0, 20, 50)])
+    out = np.array([loads(block, t=t, vel=(0.0, 0.3, 0.0)) for t in np.linspace(0, 20, 50)])
     assert np.abs(out[:, 1]).max() > 1e3
     assert np.abs(out[:, 5]).max() < 1e-9 * np.abs(out[:, 1]).max() * HULL.a
 
@@ -231,7 +236,7 @@ def test_encounter_frequency_scales_the_diffraction_part():
     k = float(wk.wave_number(w, h))
     fh, _ = wk.depth_factors(k, 5.0, h)
     block = strip_parameters(HULL, [1.0], [w], [0.0], math.pi / 2, h)
-    y = loads(block, t=-0.5 * math.pi / w, proj=P)[1]
+    y = loads(block, t=-0.5 * math.pi / w, vel=(0.0, P, 0.0))[1]
     assert y == pytest.approx(RHO * V * w * fh * (w + (w - k * P)), rel=1e-12)
 
 
@@ -242,7 +247,7 @@ def test_shallow_scenario_particle_velocity_factor():
     from odrc.scenario import load_scenario
     from odrc.scenario_objects import build_sea
 
-    sea = build_sea(load_scenario("shallow"))
+    sea = build_sea(load_scenario("shallow").with_overrides({"wave": {"spreading": "none"}}))   # all 10 components
     k = wk.wave_number(sea.omega, 5.0)
     fh, _ = wk.depth_factors(k, 4.0, 5.0)
     factor = fh / np.exp(-sea.omega**2 / GRAVITY_M_S2 * 4.0)
@@ -279,26 +284,24 @@ def test_plant_config_strip_mode_checks():
 
 
 def test_compiled_wave_loads_equal_python_bit_for_bit():
-    """jit_kernel's compiled wave_loads against the Python function at random poses, inside and
-    outside the water column (clipped depths), 10 components and 20 strips."""
+    """jit_kernel's compiled wave_loads (loads and orbital velocity) against the Python function
+    at random poses and velocities, inside and outside the water column (clipped depths), 10
+    components in a spread of directions and 20 strips, second-order terms on."""
     from odrc.plant import fastpath
 
     jk = fastpath.jit_kernel()
-    wl, ov = jk["wave_loads"], jk["orbital_velocity"]
+    wl = jk["wave_loads"]
     rng = np.random.default_rng(3)
     w = np.linspace(0.4, 1.8, 10)
-    block = strip_parameters(HULL, rng.uniform(0.1, 1.0, 10), w, rng.uniform(0, 6, 10), 0.6, 6.0,
-                             z_axis_m=-0.05)
+    block = strip_parameters(HULL, rng.uniform(0.1, 1.0, 10), w, rng.uniform(0, 6, 10), rng.uniform(-1, 2, 10),
+                             6.0, z_axis_m=-0.05)
     lst = block.tolist()
     for _ in range(200):
         R = rotation_ned(*rng.uniform(-3, 3, 3))
-        args = (float(rng.uniform(0, 500)), float(rng.normal(0, 100)), R, float(rng.uniform(-1, 7)),
-                float(rng.normal(0, 2)), *rng.normal(0, 0.3, 3).tolist())
+        args = (float(rng.uniform(0, 500)), *rng.normal(0, 100, 2).tolist(), R, float(rng.uniform(-1, 7)),
+                *rng.normal(0, 2, 3).tolist(), *rng.normal(0, 0.3, 3).tolist())
         a = np.array(wave_loads(lst, 0, *args))
         b = np.array(wl(block, 0, *args))
-        assert a.tobytes() == b.tobytes(), a - b
-        a = np.array(orbital_velocity(lst, 0, *args[:4]))
-        b = np.array(ov(block, 0, *args[:4]))
         assert a.tobytes() == b.tobytes(), a - b
 
 
@@ -318,3 +321,107 @@ def test_plant_in_a_head_sea_feels_sway_once_it_turns():
             plant.step(math.radians(10.0), 25)
             ys.append(plant.measurement().wave_d)
     assert max(abs(y) for y in ys) > 100.0
+
+
+def _velocity_field(comps, h, t, north, east, z):
+    """The water's velocity (NED) at a point, from the potentials of ``comps`` = (a, w, eps, chi)
+    differentiated numerically."""
+    d = 1e-4
+    out = np.zeros(3)
+    for a, w, eps, chi in comps:
+        k = float(wk.wave_number(w, h))
+        f = lambda n, e, zz: potential(a, w, k, h, eps, chi, t, n, e, zz)  # noqa: E731
+        out += [(f(north + d, east, z) - f(north - d, east, z)) / (2 * d),
+                (f(north, east + d, z) - f(north, east - d, z)) / (2 * d),
+                (f(north, east, z + d) - f(north, east, z - d)) / (2 * d)]
+    return out
+
+
+@pytest.mark.parametrize("pose", [(0.0, 0.0, 0.0), (0.6, 0.2, -0.3)])
+def test_second_order_force_is_the_convective_acceleration_of_the_potential(pose):
+    """Two components from different directions, a one-strip hull: switching the second-order
+    term on adds rho V R^T (u . grad) u (Froude-Krylov) at rest, and with a vertical velocity
+    w_s of the hull also diag(k1 rho V, C_a rho V, C_a rho V) R^T w_s du/dz (diffraction), both
+    from the potentials' velocity field differentiated numerically (rel 1e-5)."""
+    comps = ((0.7, 0.8, 0.3, 1.1), (0.5, 1.2, 2.0, -0.4))
+    h, depth, t, dn, de = 12.0, 4.0, 2.1, 3.0, -2.0
+    block = strip_parameters(HULL, [c[0] for c in comps], [c[1] for c in comps], [c[2] for c in comps],
+                             [c[3] for c in comps], h, n_strips=1)
+    d = 1e-3
+    u = _velocity_field(comps, h, t, dn, de, depth)
+    grad = np.column_stack([(_velocity_field(comps, h, t, dn + d * s[0], de + d * s[1], depth + d * s[2])
+                             - _velocity_field(comps, h, t, dn - d * s[0], de - d * s[1], depth - d * s[2])) / (2 * d)
+                            for s in np.eye(3)])          # grad[i, j] = d u_i / d x_j
+    np.testing.assert_allclose(grad, grad.T, atol=1e-6)    # irrotational
+    Rt = np.array(rotation_ned(*pose)).reshape(3, 3).T
+    lin = loads(block, t=t, dn=dn, de=de, psi=pose[0], theta=pose[1], phi=pose[2], depth=depth)
+    second = loads(block, t=t, dn=dn, de=de, psi=pose[0], theta=pose[1], phi=pose[2], depth=depth,
+                   second_order=True)
+    want = RHO * V * Rt @ (grad @ u)
+    np.testing.assert_allclose((second - lin)[:3], want, rtol=1e-5, atol=1e-6 * np.abs(want).max())
+    ws = 0.4
+    moving = [loads(block, t=t, dn=dn, de=de, depth=depth, vel=(0.0, 0.0, ws), second_order=so)
+              for so in (False, True)]
+    k1 = lamb_coefficients(HULL).k1
+    want = RHO * V * (grad @ u + np.array([k1, 1.0, 1.0]) * ws * grad[:, 2])
+    np.testing.assert_allclose((moving[1] - moving[0])[:3], want, rtol=1e-5, atol=1e-6 * np.abs(want).max())
+
+
+def test_ramp_brings_the_sea_in_over_its_time():
+    """ramp_s = T: every load and the orbital velocity are r(t) = (1 - cos(pi t / T)) / 2 times
+    the full sea's (r^2 for the second-order part): 0 at t = 0, the full sea from T on."""
+    w = np.array([0.5, 0.9])
+    args = ([0.8, 0.4], w, [0.3, 1.0], [1.2, 1.9], 20.0)
+    full = strip_parameters(HULL, *args).tolist()
+    ramped = strip_parameters(HULL, *args, ramp_s=30.0).tolist()
+    R = rotation_ned(0.2, 0.05, -0.1)
+    call = lambda blk, t: np.array(wave_loads(blk, 0, t, 1.0, 2.0, R, 5.0, 2.0, 0.1, 0.2, 0.0, 0.01, 0.02))  # noqa: E731
+    assert np.all(call(ramped, 0.0) == 0.0)
+    assert np.array_equal(call(ramped, 30.0), call(full, 30.0))
+    assert np.array_equal(call(ramped, 45.0), call(full, 45.0))
+    for blk in (full, ramped):
+        blk[SECOND_ORDER] = 0.0
+    np.testing.assert_allclose(call(ramped, 10.0), 0.25 * call(full, 10.0), rtol=1e-12, atol=1e-9)
+    with pytest.raises(ConfigError, match="^wave.ramp_s"):
+        strip_parameters(HULL, *args, ramp_s=-1.0)
+
+
+def test_short_crested_load_is_the_sum_of_its_components():
+    """Components from different directions (a short-crested sea): the linear load and the
+    orbital velocity are the sums of those of each component alone; with one direction for
+    all, the block equals the long-crested one."""
+    a, w, eps, chi = [0.8, 0.4, 0.6], [0.5, 0.9, 1.3], [0.3, 1.0, 2.0], [1.2, 1.9, 0.4]
+    R = rotation_ned(0.2, 0.05, -0.1)
+    state = (40.0, 3.0, -2.0, R, 5.0, 2.0, 0.1, 0.2, 0.03, 0.01, 0.02)
+    whole = strip_parameters(HULL, a, w, eps, chi, 20.0, second_order=False).tolist()
+    parts = sum(np.array(wave_loads(strip_parameters(HULL, a[i:i + 1], w[i:i + 1], eps[i:i + 1], chi[i], 20.0,
+                                                     second_order=False).tolist(), 0, *state)) for i in range(3))
+    np.testing.assert_allclose(wave_loads(whole, 0, *state), parts, rtol=1e-12, atol=1e-9)
+    same = strip_parameters(HULL, a, w, eps, [0.7] * 3, 20.0)
+    assert np.array_equal(same, strip_parameters(HULL, a, w, eps, 0.7, 20.0))
+    with pytest.raises(ConfigError, match="wave directions"):
+        strip_parameters(HULL, a, w, eps, [0.1, 0.2], 20.0)
+
+
+def test_second_order_cancels_the_mean_force_along_a_particle_path():
+    """A one-strip hull carried along a water particle's path (integrated with solve_ivp in a
+    regular wave, 5 periods): the mean vertical force of the linear load sampled there is the
+    rectified -(rho V + A) <(u . grad) u>, a downward force (the sinkage of the first-order
+    load); with the second-order terms the mean is below 5 % of it (the material acceleration
+    along a closed orbit has zero mean)."""
+    from scipy.integrate import solve_ivp
+    w, a, h = 0.6, 1.0, 30.0
+    T = 2 * math.pi / w
+    R = rotation_ned(0.0)
+    means = {}
+    for so in (False, True):
+        blk = strip_parameters(HULL, [a], [w], [0.0], math.pi / 2, h, n_strips=1, second_order=so).tolist()
+
+        def vel(t, p, blk=blk):
+            return np.array(orbital_velocity(blk, 0, t, p[0], p[1], R, p[2]))   # level, psi 0: FRD = NED
+        ts = np.linspace(0.0, 5 * T, 2001)
+        sol = solve_ivp(vel, (0.0, 5 * T), [0.0, 0.0, 5.0], rtol=1e-10, atol=1e-12, t_eval=ts)
+        fz = [wave_loads(blk, 0, t, p[0], p[1], R, p[2], *vel(t, p), 0.0, 0.0, 0.0)[2] for t, p in zip(ts, sol.y.T)]
+        means[so] = float(np.mean(fz[:-1]))
+    assert means[False] > 10.0                   # down (FRD z), the rectified first-order load
+    assert abs(means[True]) < 0.05 * means[False]

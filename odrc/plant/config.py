@@ -26,6 +26,9 @@ CALLBACKS: tuple[str, ...] = ("auto", "python", "compiled")
 Load = Literal["disturbance", "strip"]
 LOADS: tuple[str, ...] = ("disturbance", "strip")
 DOFS: tuple[int, ...] = (3, 6)
+#: Ramp-in time of a strip-theory sea (s), about three peak periods of the shipped seas
+#: (WaveConfig.ramp_s)
+DEFAULT_STRIP_RAMP_S = 30.0
 #: the planar plant's (dof 3) prescribed heave, roll and pitch: field -> default
 PLANAR_DEFAULTS = {"roll_period_s": 6.0, "pitch_period_s": 8.0, "roll_pitch_damping_ratio": 0.7,
                    "heave_time_constant_s": 3.0}
@@ -40,7 +43,7 @@ def _float_tuple(name: str, values, low=None, high=None, low_open=False) -> tupl
         raise ConfigError(f"{name} = {values!r}: expected a sequence of numbers") from None
     if arr.ndim != 1:
         raise ConfigError(f"{name}: expected a 1-D sequence, got shape {arr.shape}")
-    return tuple(check_range(f"{name}[{i}]", x, low, high, low_open=low_open) for i, x in enumerate(arr))
+    return tuple(check_range(f"{name}[{i}]", float(x), low, high, low_open=low_open) for i, x in enumerate(arr))
 
 
 @dataclass(frozen=True)
@@ -62,7 +65,8 @@ class WaveConfig:
     phases_rad : sequence of float
         eps_i = theta_i(0) (rad); empty = all zero.
     direction_rad : float
-        Direction the waves propagate to (rad, NED).
+        Direction the waves propagate to (rad, NED); for a short-crested sea
+        (``directions_rad`` given) their mean direction.
     encounter : {"none", "fixed", "follow"}
         "none": omega_e,i = omega_i (the printed paper model gives frequencies that are
         already encounter frequencies).  "fixed": omega_e,i = omega_i - k_i U cos(beta)
@@ -72,7 +76,8 @@ class WaveConfig:
         uniform current) and e the propagation direction: U cos(beta) with the actual
         heading and speed, integrated with the hull state.  k_i: finite depth (above).
     fixed_encounter_angle_rad : float or None
-        beta = wave direction - heading for "fixed"; None = ``direction_rad - psi0_rad``.
+        beta = wave direction - heading for "fixed", one angle for every component; None =
+        chi_i - ``psi0_rad`` per component, chi_i of :attr:`component_directions_rad`.
     amplitudes_m : sequence of float
         Elevation amplitude a_i of each component (m, >= 0): eta = sum a_i cos(theta_i) at the
         hull's centre.  Empty allowed (a gain-only sea such as the paper's); needed by
@@ -84,6 +89,16 @@ class WaveConfig:
         model with T (the coefficient model).  The gains are then unused by the plant.
     strips : int
         Number of strips of load "strip", [1, 1000].
+    directions_rad : sequence of float
+        chi_i, the direction each component propagates to (rad, NED, range like
+        ``direction_rad``): a short-crested (directionally spread) sea, e.g. from
+        :func:`odrc.waves.cos_power_directions`.  Empty (default) = every component travels
+        along ``direction_rad``, the long-crested sea.  See :attr:`component_directions_rad`.
+    ramp_s : float or None
+        Load "strip": the sea is brought in over the first ``ramp_s`` seconds, [0, 1e4]
+        (:func:`odrc.strip_theory.strip_parameters`); None = :data:`DEFAULT_STRIP_RAMP_S` for
+        load "strip", 0 otherwise.  Only load "strip" has a ramp (the paper's d(t) starts in
+        full, as printed).  See :attr:`effective_ramp_s`.
     """
 
     frequencies_rad_s: tuple[float, ...] = ()
@@ -95,6 +110,8 @@ class WaveConfig:
     amplitudes_m: tuple[float, ...] = ()
     load: Load = "disturbance"
     strips: int = 20
+    directions_rad: tuple[float, ...] = ()
+    ramp_s: float | None = None
 
     def __post_init__(self) -> None:
         w = _float_tuple("wave.frequencies_rad_s", self.frequencies_rad_s, 0.0, 100.0, low_open=True)
@@ -132,11 +149,36 @@ class WaveConfig:
         if self.fixed_encounter_angle_rad is not None:
             object.__setattr__(self, "fixed_encounter_angle_rad",
                                check_range("wave.fixed_encounter_angle_rad", self.fixed_encounter_angle_rad, -100.0, 100.0))
+        chi = _float_tuple("wave.directions_rad", self.directions_rad, -100.0, 100.0)
+        if chi and len(chi) != len(w):
+            raise ConfigError(f"wave.directions_rad: expected {len(w)} values like wave.frequencies_rad_s (or none), "
+                              f"got {len(chi)}")
+        object.__setattr__(self, "directions_rad", chi)
+        if self.ramp_s is not None:
+            object.__setattr__(self, "ramp_s", check_range("wave.ramp_s", self.ramp_s, 0.0, 1e4))
+            if self.ramp_s > 0.0 and self.load != "strip":
+                raise ConfigError(f"wave.ramp_s = {self.ramp_s!r}: only load \"strip\" has a ramp; expected 0 or none "
+                                  f"with load {self.load!r}")
 
     @property
     def n(self) -> int:
         """Number of components."""
         return len(self.frequencies_rad_s)
+
+    @property
+    def effective_ramp_s(self) -> float:
+        """The ramp-in time the plant uses (s): ``ramp_s``, or its default for the load mode."""
+        if self.ramp_s is not None:
+            return float(self.ramp_s)
+        return DEFAULT_STRIP_RAMP_S if self.load == "strip" else 0.0
+
+    @property
+    def component_directions_rad(self) -> np.ndarray:
+        """chi_i (rad, NED), shape (N,): ``directions_rad``, or ``direction_rad`` for every
+        component when it is empty (the long-crested sea)."""
+        if self.directions_rad:
+            return np.array(self.directions_rad, dtype=float)
+        return np.full(self.n, self.direction_rad, dtype=float)
 
 
 @dataclass(frozen=True)
@@ -278,17 +320,26 @@ class PlantConfig:
 
     @property
     def fixed_encounter_angle_rad(self) -> float:
-        """beta used by encounter "fixed" (rad)."""
+        """beta used by encounter "fixed" (rad): the explicit angle, else that of the mean
+        direction, ``direction_rad - psi0_rad`` (see :meth:`encounter_frequencies` for a
+        short-crested sea)."""
         a = self.wave.fixed_encounter_angle_rad
         return self.wave.direction_rad - self.psi0_rad if a is None else a
 
     def encounter_frequencies(self) -> np.ndarray:
-        """omega_e,i = omega_i - k_i U cos(beta) (rad/s) for "none" (omega_i) and "fixed"; for
-        "follow", the values at u0 and psi0.  k_i: finite depth, h = ``seabed_depth_m``."""
+        """omega_e,i = omega_i - k_i U cos(beta_i) (rad/s) for "none" (omega_i) and "fixed"; for
+        "follow", the values at u0 and psi0.  k_i: finite depth, h = ``seabed_depth_m``.
+
+        beta_i = ``wave.fixed_encounter_angle_rad`` when given (one angle for every component),
+        else chi_i - psi0 with chi_i = ``wave.component_directions_rad`` (per component in a
+        short-crested sea; ``direction_rad - psi0`` for all in a long-crested one)."""
         from ..wave_kinematics import encounter_frequency, wave_number
 
         w = np.array(self.wave.frequencies_rad_s, dtype=float)
         if self.wave.encounter == "none":
             return w
-        return encounter_frequency(w, wave_number(w, self.seabed_depth_m), self.speed_m_s,
-                                   self.fixed_encounter_angle_rad)
+        if self.wave.fixed_encounter_angle_rad is None and self.wave.directions_rad:
+            beta = self.wave.component_directions_rad - self.psi0_rad
+        else:
+            beta = self.fixed_encounter_angle_rad
+        return encounter_frequency(w, wave_number(w, self.seabed_depth_m), self.speed_m_s, beta)

@@ -96,7 +96,7 @@ KERNEL_MODULES = (kernel, strip_theory, six_dof)
 #: the large functions, compiled as functions of their own and called: inlining them into
 #: each caller (as every small one is) made the first compile ~11 s instead of ~4 s, paid by
 #: every process that makes a compiled plant, for ~2 % of the step rate
-NOT_INLINED = frozenset({"wave_loads", "orbital_velocity", "scalar_accelerations"})
+NOT_INLINED = frozenset({"wave_loads", "scalar_accelerations"})
 
 
 def _jit_module(module, ns: dict, njit) -> None:

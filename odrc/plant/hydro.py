@@ -122,7 +122,8 @@ class Hydrodynamics:
     compiled_active = False
 
     t_k = _state_property(kernel.T_K, "step start time (s)")
-    S = _state_property(kernel.S, "integrated encounter projection S (m)")
+    current_north_integral = _state_property(kernel.IN, "integral of the current north from 0 to t_k (m)")
+    current_east_integral = _state_property(kernel.IE, "integral of the current east from 0 to t_k (m)")
     cn = _state_property(kernel.CN, "current north at t_k (m/s)")
     ce = _state_property(kernel.CE, "current east at t_k (m/s)")
     d = _state_property(kernel.D, "wave disturbance at the last evaluation")

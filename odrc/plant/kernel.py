@@ -3,7 +3,7 @@
 Both hydrodynamics callbacks run :func:`evaluate` at every stage of every MuJoCo step on two
 float vectors: the *parameters* ``pa`` (:func:`parameters`, the one derivation from a
 :class:`PlantConfig` and the MjModel, at the offsets named below) and the *state* ``st`` of
-the run of steps (clock, stage, rudder command, current, S, d, heading).  The kernel also
+the run of steps (clock, stage, rudder command, current and its integral, d, heading).  The kernel also
 does the once-per-step work, at a step's first stage (:func:`begin_step`: servo command,
 current slope, the previous step's heading) and after its last (:func:`end_evaluation`), so
 ``Plant.step`` hands a whole run of steps to ``mj_step(m, d, n)``.
@@ -54,7 +54,7 @@ Table 2 at the actual speed, its heave-pitch mirror, Lamb's added mass, restorin
 weight and the buoyancy BG above the CG, read from the MJCF site "buoyancy", the stern
 planes' depth hold) with the wave load on all six degrees of freedom (:func:`six_dof_qacc`);
 in load mode "strip" its hydrodynamic forces act on the velocity relative to the waves'
-orbital velocity at the CG (:func:`strip_flow`, :func:`odrc.strip_theory.orbital_velocity`;
+orbital velocity at the CG (:func:`strip_load`, the last values of :func:`odrc.strip_theory.wave_loads`;
 the relative-velocity form of :mod:`odrc.six_dof`); step 3 is the same.  The planar plant
 (dof 3) keeps the velocity relative to the current only.
 
@@ -63,7 +63,8 @@ equation with the full mass matrix is exact for a neutrally buoyant body in an a
 uniform current (Froude-Krylov plus added-mass force = (m + M_A) v_c'), the v_c' term is
 physics, not a trick.  The evaluation is a function of (time, state) only, so it is correct
 under RK4 (called at every stage) as well as Euler; the wave phases of encounter "follow"
-are integrated with the same Butcher tableau (:func:`wave_disturbance`, :func:`end_evaluation`).
+are those of the hull's position at the stage (MuJoCo integrates it) relative to the water,
+whose drift is the exact integral of the current (:func:`water_displacement`).
 """
 
 from __future__ import annotations
@@ -78,9 +79,9 @@ import numpy as np
 from ..hull_geometry import neutral_spheroid
 from ..errors import ConfigError
 from ..model import coefficient_matrices, default_yaw_inertia
-from ..six_dof import (N_SCALAR, SixDofParams, diffraction_coefficients, scalar_accelerations, scalar_parameters,
-                       six_dof_params)
-from ..strip_theory import orbital_velocity, strip_parameters, wave_loads
+from ..six_dof import (N_SCALAR, SixDofParams, diffraction_coefficients, scalar_accelerations,
+                       scalar_depth_integral_rate, scalar_parameters, six_dof_params)
+from ..strip_theory import strip_parameters, wave_loads
 from ..wave_kinematics import wave_number
 from .config import PlantConfig
 
@@ -93,32 +94,35 @@ from .config import PlantConfig
  U0, KU,                        # surge speed hold u_r' = ku (u0 - u_r)
  KW, FZ,                        # heave damping 1 / tau_w and net buoyancy acceleration
  KR, CR, KP, CP,                # roll and pitch restoring omega_n^2 and damping 2 zeta omega_n
- COS_CHI, SIN_CHI, FOLLOW,      # wave propagation direction; 1.0 for encounter "follow"
  H, NSTAGES, NWAVES,            # timestep (s), stages per step, N
  IQ, IA, RATE,                  # rudder qpos index, servo actuator index, its rate limit (rad/s)
  LOAD, STRIP_AT,                # 1.0: load mode "strip"; offset of the strip block in pa
  TI11, TI12, TI21, TI22,        # T^-1 of (6), row-major, for the strip load [Y, N]
- DOF6, SIX_AT) = range(42)      # 1.0: six degrees of freedom; offset of odrc.six_dof's scalars in pa
+ DOF6, SIX_AT) = range(39)      # 1.0: six degrees of freedom; offset of odrc.six_dof's scalars in pa
 STAGE_A = SIX_AT + 1            # 4 x 4, row i = the tableau weights a_i,j of stage i
 STAGE_B = STAGE_A + 16          # 4, the weights b_j of the step
 STAGE_C = STAGE_B + 4           # 4, stage i is evaluated at t_k + c_i h
-WAVES = STAGE_C + 4             # N rows of 4: gain, eps, omega, kappa; then the strip block
+WAVES = STAGE_C + 4             # N rows of 5: gain, eps, omega, kappa_n, kappa_e; then the strip block
+WAVE_ROW = 5
 
 # -- state layout -------------------------------------------------------------------------------
-(T_K, S, STAGE,                 # step start time (s), integral S of P (m), stage (-1 = no step)
+(T_K, STAGE,                    # step start time (s), stage (-1 = no step)
  CN, CE, SN, SE,                # current north / east at t_k (m/s) and its slope (m/s^2)
+ IN, IE,                        # integral of the current north / east from 0 to t_k (m)
  D,                             # wave disturbance at the last evaluation
  CMD,                           # rudder command of the run of steps (rad)
  PSI_LAST, PSI_U, PENDING,      # heading after the last step (rad), unwrapped; 1.0: not yet read
- K, NCUR) = range(14)           # steps done in the run, steps of it with a current table
-PROJ = NCUR + 1                 # 4, P = V_rel . e_wave at each stage of the step (m/s)
-LOAD_X = PROJ + 4               # 6, the strip load (X, Y, Z, K, M, N) at the last evaluation,
+ K, NCUR,                       # steps done in the run, steps of it with a current table
+ ZI) = range(16)                # dof 6: the depth hold's integral of (z - z_d) at t_k (m s)
+ZF = ZI + 1                     # 4, its integrand at each stage of the step (m)
+LOAD_X = ZF + 4                 # 6, the strip load (X, Y, Z, K, M, N) at the last evaluation,
 LOAD_Y, LOAD_Z, LOAD_K, LOAD_M, LOAD_N = range(LOAD_X + 1, LOAD_X + 6)  # N, N m, body FRD, about the CG
-ORB_U, ORB_V, ORB_W = range(LOAD_X + 6, LOAD_X + 9)   # dof 6, strip: the waves' orbital velocity at
-NSTATE = ORB_W + 1                                    # the CG at the last evaluation (m/s, body FRD)
+ORB_U, ORB_V, ORB_W = range(LOAD_X + 6, LOAD_X + 9)   # strip: the waves' orbital velocity at the CG
+NSTATE = ORB_W + 1                                    # at the last evaluation (m/s, body FRD)
 TWO_PI = 2.0 * math.pi
 
-#: Butcher tableaux (c, a, b) of MuJoCo's integrators (RK4_A, RK4_B of engine_forward.c)
+#: Butcher tableaux (c, a, b) of MuJoCo's integrators (RK4_A, RK4_B of engine_forward.c): the
+#: stage times (:func:`stage_time`) and the kernel's own integrated state (:func:`stage_integral`)
 TABLEAU = {
     mujoco.mjtIntegrator.mjINT_RK4: ((0.0, 0.5, 0.5, 1.0),
                                      ((), (0.5,), (0.0, 0.5), (0.0, 0.0, 1.0)),
@@ -171,9 +175,11 @@ def six_dof_hull(config: PlantConfig, model: mujoco.MjModel) -> SixDofParams:
 def parameters(config: PlantConfig, model: mujoco.MjModel) -> np.ndarray:
     """The parameter vector of ``config`` on ``model`` (the layout above; the one derivation).
 
-    Wave phases: theta_i = eps_i + omega_i t - kappa_i S with kappa_i = k_i, the finite-depth
+    Wave phases: theta_i = eps_i + omega_i t - kappa_i . p with p the hull's displacement
+    relative to the water (:func:`water_displacement`), kappa_i = k_i e_i, k_i the finite-depth
     wave number of omega_i in water of depth ``seabed_depth_m``
-    (:func:`odrc.wave_kinematics.wave_number`), and omega_i the wave frequency for "follow";
+    (:func:`odrc.wave_kinematics.wave_number`) and e_i its propagation direction
+    (``WaveConfig.component_directions_rad``), and omega_i the wave frequency for "follow";
     kappa_i = 0 and omega_i = omega_e,i otherwise.  Load mode "strip": the strip block of
     :func:`odrc.strip_theory.strip_parameters` for the hull's spheroid
     (:func:`odrc.hull_geometry.neutral_spheroid`), its axis through the CG (z_axis = 0) and the
@@ -187,7 +193,7 @@ def parameters(config: PlantConfig, model: mujoco.MjModel) -> np.ndarray:
     sm, wv = config.model, config.wave
     six = config.dof == 6
     n = wv.n
-    pa = np.zeros(WAVES + 4 * n)
+    pa = np.zeros(WAVES + WAVE_ROW * n)
     pa[A11:A22 + 1] = np.asarray(sm.A[:2, :2], dtype=float).ravel()
     pa[[B1, B2]] = sm.B[:2]
     pa[[D1, D2]] = sm.D[:2]
@@ -203,31 +209,30 @@ def parameters(config: PlantConfig, model: mujoco.MjModel) -> np.ndarray:
         zeta = config.roll_pitch_damping_ratio
         pa[KR], pa[CR] = wr * wr, 2 * zeta * wr
         pa[KP], pa[CP] = wp * wp, 2 * zeta * wp
-    pa[COS_CHI], pa[SIN_CHI] = math.cos(wv.direction_rad), math.sin(wv.direction_rad)
     follow = wv.encounter == "follow"
-    pa[FOLLOW] = 1.0 if follow else 0.0
     c, a, b = TABLEAU[model.opt.integrator]
     pa[H], pa[NSTAGES], pa[NWAVES] = float(model.opt.timestep), len(b), n
-    pa[IQ] = int(model.jnt_qposadr[model.joint("rudder").id])
-    pa[IA], pa[RATE] = model.actuator("rudder_servo").id, config.rudder_rate_rad_s
     for i, row in enumerate(a):
         pa[STAGE_A + 4 * i:STAGE_A + 4 * i + len(row)] = row
     pa[STAGE_B:STAGE_B + len(b)] = b
+    pa[IQ] = int(model.jnt_qposadr[model.joint("rudder").id])
+    pa[IA], pa[RATE] = model.actuator("rudder_servo").id, config.rudder_rate_rad_s
     pa[STAGE_C:STAGE_C + len(c)] = c
     w = np.array(wv.frequencies_rad_s, dtype=float)
     omega = w if follow else config.encounter_frequencies()
+    chi = wv.component_directions_rad
     kappa = wave_number(w, config.seabed_depth_m) if follow else np.zeros(n)
-    pa[WAVES:] = np.column_stack([wv.gains, wv.phases_rad, omega, kappa]).ravel()
+    pa[WAVES:] = np.column_stack([wv.gains, wv.phases_rad, omega, kappa * np.cos(chi), kappa * np.sin(chi)]).ravel()
     hull = six_dof_hull(config, model) if six else None
     blocks = [pa]
     if wv.load == "strip":
         pa[LOAD], pa[STRIP_AT] = 1.0, pa.size
         pa[TI11:TI22 + 1] = np.linalg.inv(sm.T).ravel()
         ca, cv = diffraction_coefficients(hull) if six else (1.0, None)
-        blocks.append(strip_parameters(neutral_spheroid(), wv.amplitudes_m, w, wv.phases_rad, wv.direction_rad,
+        blocks.append(strip_parameters(neutral_spheroid(), wv.amplitudes_m, w, wv.phases_rad, chi,
                                        config.seabed_depth_m, n_strips=wv.strips,
                                        z_axis_m=-hull.bg_m if six else 0.0, added_mass_coefficient=ca,
-                                       vertical_added_mass_coefficient=cv))
+                                       vertical_added_mass_coefficient=cv, ramp_s=wv.effective_ramp_s))
     if six:
         pa[DOF6], pa[SIX_AT] = 1.0, sum(blk.size for blk in blocks)
         blocks.append(scalar_parameters(hull))
@@ -249,10 +254,10 @@ def initial_state(psi0: float) -> list[float]:
 
 
 def wave_rows(pa: np.ndarray) -> np.ndarray:
-    """(gain, eps, omega, kappa) of each wave component, (N, 4): a view into the array ``pa``
-    (the Python callback iterates a list of tuples made from it once)."""
+    """(gain, eps, omega, kappa_n, kappa_e) of each wave component, (N, 5): a view into the
+    array ``pa`` (the Python callback iterates a list of tuples made from it once)."""
     n = int(pa[NWAVES])
-    return pa[WAVES:WAVES + 4 * n].reshape((n, 4))
+    return pa[WAVES:WAVES + WAVE_ROW * n].reshape((n, WAVE_ROW))
 
 
 def stage_time(pa, st, stage: int) -> float:
@@ -272,36 +277,43 @@ def stage_time(pa, st, stage: int) -> float:
     return st[T_K] + pa[STAGE_C + stage] * pa[H]
 
 
-def encounter_projection(pa, wx: float, wy: float) -> float:
-    """P = V_rel . e_wave (m/s) from the world velocity relative to the water (wx north, wy west)."""
-    return wx * pa[COS_CHI] - wy * pa[SIN_CHI]
+def water_displacement(st, qpos, dt: float) -> tuple[float, float]:
+    """(dn, de): the hull's horizontal displacement relative to the water since t = 0 (m, NED),
+    at time t_k + dt of the step: its position (MuJoCo's qpos at this stage; the hull starts at
+    the origin, ``Plant``) less the integral of the current, exact for the current's piecewise
+    linear course (CN + SN dt over the step).  The waves ride on the current, so theta_i =
+    eps_i + omega_i t - kappa_i . (dn, de) (:func:`parameters`): its rate is the encounter
+    frequency omega_i - kappa_i . V_rel with the live heading and speed, integrated by MuJoCo
+    with the hull itself."""
+    cn_int = st[IN] + dt * (st[CN] + 0.5 * st[SN] * dt)
+    ce_int = st[IE] + dt * (st[CE] + 0.5 * st[SE] * dt)
+    return qpos[0] - cn_int, -qpos[1] - ce_int
 
 
-def stage_integral(pa, st, stage: int, proj: float) -> float:
-    """S at this evaluation: for encounter "follow", S at stage i is S(t_k) + h sum_j a_i,j P_j
-    (the integrator's own tableau, as MuJoCo integrates the hull), and ``proj`` = P is
-    recorded as P_i; S(t_k) otherwise."""
-    s = st[S]
-    if pa[FOLLOW] != 0.0 and stage >= 0:
-        if stage > 0:
-            acc = 0.0
-            for j in range(stage):
-                acc += pa[STAGE_A + 4 * stage + j] * st[PROJ + j]
-            s += pa[H] * acc
-        st[PROJ + stage] = proj
-    return s
-
-
-def wave_disturbance(pa, st, stage: int, t: float, proj: float, waves) -> float:
-    """d = sum gain_i cos(eps_i + omega_i t - kappa_i S) (eq. (11)) at this evaluation, S from
-    :func:`stage_integral`."""
-    if len(waves) == 0:
-        return 0.0
-    s = stage_integral(pa, st, stage, proj)
+def wave_disturbance(t: float, dn: float, de: float, waves) -> float:
+    """d = sum gain_i cos(eps_i + omega_i t - kappa_i . (dn, de)) (eq. (11)) at this evaluation."""
     dd = 0.0
-    for g, e, w, k in waves:
-        dd += g * cos(e + w * t - k * s)
+    for g, e, w, kn, ke in waves:
+        dd += g * cos(e + w * t - kn * dn - ke * de)
     return dd
+
+
+def depth_integral(pa, st, stage: int, depth: float) -> float:
+    """dof 6: the depth hold's integrator I (m s) at this evaluation, the kernel's own
+    integrated state: I(t_k) + h sum_j a_i,j f_j at stage i (the integrator's own tableau, as
+    MuJoCo integrates the hull), and its rate f_i at this stage's depth
+    (:func:`odrc.six_dof.scalar_depth_integral_rate`) recorded as the stage's; outside a step
+    (stage -1) I(t_k), unchanged.  :func:`end_evaluation` advances I with the weights b."""
+    zi = st[ZI]
+    if stage > 0:
+        acc = 0.0
+        for j in range(stage):
+            acc += pa[STAGE_A + 4 * stage + j] * st[ZF + j]
+        zi += pa[H] * acc
+    if stage >= 0:
+        o = int(pa[SIX_AT])
+        st[ZF + stage] = scalar_depth_integral_rate(pa[o:o + N_SCALAR], depth, zi)
+    return zi
 
 
 def unwrap_heading(st, qpos) -> None:
@@ -339,21 +351,24 @@ def begin_step(pa, st, qpos, act, ctrl, currents) -> None:
 
 
 def end_evaluation(pa, st, stage: int, currents) -> None:
-    """Move on to the next stage; after the step's last, advance S with the weights b, t_k by h
-    (``d->time += h``), the current to the table's value, and start the next step at stage 0
-    (the plant sets -1 after its run of steps)."""
+    """Move on to the next stage; after the step's last, advance t_k by h (``d->time += h``),
+    the current's integral over the step and the current to the table's value, and start the
+    next step at stage 0 (the plant sets -1 after its run of steps)."""
     if stage < 0:
         return
     ns = int(pa[NSTAGES])
     if stage + 1 < ns:
         st[STAGE] = stage + 1.0
         return
-    if pa[FOLLOW] != 0.0 and pa[NWAVES] > 0.0:
+    h = pa[H]
+    if pa[DOF6] != 0.0:
         acc = 0.0
         for j in range(ns):
-            acc += pa[STAGE_B + j] * st[PROJ + j]
-        st[S] = st[S] + pa[H] * acc
-    st[T_K] = st[T_K] + pa[H]
+            acc += pa[STAGE_B + j] * st[ZF + j]
+        st[ZI] = st[ZI] + h * acc
+    st[IN] = st[IN] + h * (st[CN] + 0.5 * st[SN] * h)
+    st[IE] = st[IE] + h * (st[CE] + 0.5 * st[SE] * h)
+    st[T_K] = st[T_K] + h
     k = int(st[K])
     if k < st[NCUR]:
         st[CN], st[CE] = currents[2 * k], currents[2 * k + 1]
@@ -379,31 +394,21 @@ def sway_yaw_acceleration(pa, v: float, r: float, delta: float, d: float) -> tup
     return vdot, rdot
 
 
-def strip_load(pa, st, stage: int, t: float, proj: float, R: Sequence[float], vel, qpos):
-    """Load mode "strip": :func:`odrc.strip_theory.wave_loads` at the live pose, stored in
-    ``st[LOAD_X:LOAD_N + 1]`` (N, N m, body FRD, about the CG).
+def strip_load(pa, st, t: float, dn: float, de: float, R: Sequence[float], wx: float, wy: float, vel, qpos):
+    """Load mode "strip": :func:`odrc.strip_theory.wave_loads` at the live pose, the load
+    stored in ``st[LOAD_X:LOAD_N + 1]`` (N, N m, body FRD, about the CG) and the waves' orbital
+    velocity at the CG in ``st[ORB_U:ORB_W + 1]`` (m/s, body FRD).
 
     MuJoCo's hull pose is converted to the strip theory's frames: rotation FRD -> NED =
     diag(1, -1, -1) R diag(1, -1, -1) from R (FLU -> NWU), depth = -z of the origin (the CG),
-    rates (p, -q, -r); S at the stage from :func:`stage_integral`.  Returns (X, Y, Z, K, M, N).
+    velocity relative to the water (wx, -wy, -vz) NED from (wx, wy) NWU, rates (p, -q, -r).
+    Returns (X, Y, Z, K, M, N, u_orb, v_orb, w_orb).
     """
-    s = stage_integral(pa, st, stage, proj)
     rn = (R[0], -R[1], -R[2], -R[3], R[4], R[5], -R[6], R[7], R[8])
-    fx, fy, fz, mk, mm, mn = wave_loads(pa, int(pa[STRIP_AT]), t, s, rn, -qpos[2], proj,
-                                        vel[3], -vel[4], -vel[5])
+    fx, fy, fz, mk, mm, mn, uo, vo, wo = wave_loads(pa, int(pa[STRIP_AT]), t, dn, de, rn, -qpos[2],
+                                                    wx, -wy, -vel[2], vel[3], -vel[4], -vel[5])
     st[LOAD_X], st[LOAD_Y], st[LOAD_Z] = fx, fy, fz
     st[LOAD_K], st[LOAD_M], st[LOAD_N] = mk, mm, mn
-    return fx, fy, fz, mk, mm, mn
-
-
-def strip_flow(pa, st, stage: int, t: float, proj: float, R: Sequence[float], vel, qpos):
-    """dof 6, load mode "strip": :func:`strip_load` and the waves' orbital velocity at the CG
-    (:func:`odrc.strip_theory.orbital_velocity`, body FRD, stored in ``st[ORB_U:ORB_W + 1]``)
-    at the same phases.  Returns (X, Y, Z, K, M, N, u_orb, v_orb, w_orb)."""
-    fx, fy, fz, mk, mm, mn = strip_load(pa, st, stage, t, proj, R, vel, qpos)
-    s = stage_integral(pa, st, stage, proj)
-    rn = (R[0], -R[1], -R[2], -R[3], R[4], R[5], -R[6], R[7], R[8])
-    uo, vo, wo = orbital_velocity(pa, int(pa[STRIP_AT]), t, s, rn, -qpos[2])
     st[ORB_U], st[ORB_V], st[ORB_W] = uo, vo, wo
     return fx, fy, fz, mk, mm, mn, uo, vo, wo
 
@@ -427,7 +432,8 @@ def hull_accelerations(pa, R: Sequence[float], ur: float, vr: float, wr: float, 
 
 def six_dof_qacc(pa, R: Sequence[float], ur: float, vr: float, wr: float, p: float, q: float, rr: float,
                  delta: float, depth: float, sn: float, se: float, fx: float, fy: float, fz: float,
-                 mk: float, mm: float, mn: float, uo: float = 0.0, vo: float = 0.0, wo: float = 0.0):
+                 mk: float, mm: float, mn: float, uo: float = 0.0, vo: float = 0.0, wo: float = 0.0,
+                 zint: float = 0.0):
     """qacc_des (7 values) of the 6-DOF hull (``pa[DOF6] = 1``): nu' of
     :func:`odrc.six_dof.scalar_accelerations` (eq. (1) of :mod:`odrc.six_dof`, FRD) for the
     FLU relative velocity (ur, vr, wr) and rates (p, q, rr), rudder delta, CG depth (m, for
@@ -440,7 +446,7 @@ def six_dof_qacc(pa, R: Sequence[float], ur: float, vr: float, wr: float, p: flo
     own gravity is cancelled by qfrc_bias)."""
     o = int(pa[SIX_AT])
     ud, vd, wd, pd, qd, rd = scalar_accelerations(pa[o:o + N_SCALAR], ur, -vr, -wr, p, -q, -rr, R[6], R[7], R[8],
-                                                  delta, fx, fy, fz, mk, mm, mn, depth, uo, vo, wo)
+                                                  delta, fx, fy, fz, mk, mm, mn, depth, uo, vo, wo, zint)
     ax = ud + q * wr - rr * vr
     ay = -vd + rr * ur - p * wr
     az = -wd + p * vr - q * ur
@@ -471,22 +477,23 @@ def evaluate(pa, st, waves, R: Sequence[float], vel: Sequence[float], qpos, act,
     ur = R[0] * wx + R[3] * wy + R[6] * vz
     vr = R[1] * wx + R[4] * wy + R[7] * vz
     wr = R[2] * wx + R[5] * wy + R[8] * vz
-    proj = encounter_projection(pa, wx, wy)
+    dn, de = water_displacement(st, qpos, dt)
     if pa[DOF6] != 0.0:
         if pa[LOAD] != 0.0:
-            fx, fy, fz, mk, mm, fn, uo, vo, wo = strip_flow(pa, st, stage, t, proj, R, vel, qpos)
+            fx, fy, fz, mk, mm, fn, uo, vo, wo = strip_load(pa, st, t, dn, de, R, wx, wy, vel, qpos)
             dd = fy
         else:
-            dd = wave_disturbance(pa, st, stage, t, proj, waves)
+            dd = wave_disturbance(t, dn, de, waves)
             fx = fz = mk = mm = 0.0
             fy = fn = dd            # the paper's d: (0, d, 0, 0, 0, d), D = T^-1 [1 1]^T
             uo = vo = wo = 0.0      # no wave kinematics: still water
+        zint = depth_integral(pa, st, stage, -qpos[2])
         end_evaluation(pa, st, stage, currents)
         st[D] = dd
         return six_dof_qacc(pa, R, ur, vr, wr, vel[3], vel[4], vel[5], qpos[int(pa[IQ])], -qpos[2], sn, se,
-                            fx, fy, fz, mk, mm, fn, uo, vo, wo)
+                            fx, fy, fz, mk, mm, fn, uo, vo, wo, zint)
     if pa[LOAD] != 0.0:
-        fx, fy, fz, mk, mm, fn = strip_load(pa, st, stage, t, proj, R, vel, qpos)
+        fx, fy, fz, mk, mm, fn, _, _, _ = strip_load(pa, st, t, dn, de, R, wx, wy, vel, qpos)
         dd = fy
         vdot, rdot = sway_yaw_acceleration(pa, -vr, -vel[5], qpos[int(pa[IQ])], 0.0)
         vdot += pa[TI11] * fy + pa[TI12] * fn
@@ -494,7 +501,7 @@ def evaluate(pa, st, waves, R: Sequence[float], vel: Sequence[float], qpos, act,
         end_evaluation(pa, st, stage, currents)
         st[D] = dd
     else:
-        dd = wave_disturbance(pa, st, stage, t, proj, waves)
+        dd = wave_disturbance(t, dn, de, waves)
         end_evaluation(pa, st, stage, currents)
         st[D] = dd
         vdot, rdot = sway_yaw_acceleration(pa, -vr, -vel[5], qpos[int(pa[IQ])], dd)

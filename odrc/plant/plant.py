@@ -353,15 +353,21 @@ class Plant:
     def encounter_frequencies(self) -> np.ndarray:
         """omega_e,i now (rad/s): constant for encounter "none"/"fixed", from the state for "follow"."""
         hy, qv = self._hydro, self._data.qvel
-        _, _, w, k = kernel.wave_rows(hy.params).T
+        _, _, w, kn, ke = kernel.wave_rows(hy.params).T
         if not hy.follow:
             return w.copy()
-        return w - k * kernel.encounter_projection(hy.params, qv[0] - hy.cn, qv[1] + hy.ce)
+        return w - kn * (qv[0] - hy.cn) - ke * (-qv[1] - hy.ce)
+
+    def water_displacement(self) -> tuple[float, float]:
+        """(dn, de): the hull's horizontal displacement relative to the water since t = 0 (m,
+        NED; :func:`kernel.water_displacement`), which sets the wave phases."""
+        return kernel.water_displacement(self._hydro.state, self._data.qpos, 0.0)
 
     def wave_phases(self) -> np.ndarray:
-        """theta_i now (rad): eps_i + omega_i t - kappa_i S (see :func:`kernel.parameters`)."""
-        _, e, w, k = kernel.wave_rows(self._hydro.params).T
-        return e + w * self._data.time - k * self._hydro.S
+        """theta_i now (rad): eps_i + omega_i t - kappa_i . (dn, de) (see :func:`kernel.parameters`)."""
+        _, e, w, kn, ke = kernel.wave_rows(self._hydro.params).T
+        dn, de = kernel.water_displacement(self._hydro.state, self._data.qpos, 0.0)
+        return e + w * self._data.time - kn * dn - ke * de
 
     def wave_state(self) -> np.ndarray:
         """True exosystem state w = [cos theta_i, d/dt cos theta_i] (2N,), eqs (13)-(15).

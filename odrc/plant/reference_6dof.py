@@ -14,11 +14,11 @@ velocity relative to still water.
 Strip-theory wave loads (``strip_block``): the load of :func:`odrc.strip_theory.wave_loads`
 (the physics, shared with the plant; this reference checks its coupling to MuJoCo's six
 degrees of freedom) at the reference's own state: rotation from the Euler angles
-(:func:`odrc.six_dof.rotation_matrix`), depth z, rates (p, q, r), and S, the displacement
-along the propagation direction relative to the water, integrated as a 13th state
-S' = V_rel . e (V_rel = the horizontal part of J(eta) nu: no current); and the hydrodynamic
-forces act on the velocity relative to the waves' orbital velocity at the CG
-(:func:`odrc.strip_theory.orbital_velocity` at the same state, the matrix form's ``nu_orb``).
+(:func:`odrc.six_dof.rotation_matrix`), depth z, velocity J(eta) nu, rates (p, q, r), and the
+displacement relative to the water, the position less the start's (no current); and the
+hydrodynamic forces act on the velocity relative to the waves' orbital velocity at the CG
+(the last values of :func:`odrc.strip_theory.wave_loads` at the same state, the matrix
+form's ``nu_orb``).
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ from scipy.integrate import solve_ivp
 
 from ..errors import SimulationError
 from ..six_dof import SixDofParams, rotation_matrix, six_dof_derivative, straight_run_state
-from ..strip_theory import COS_CHI, SIN_CHI, orbital_velocity, wave_loads
+from ..strip_theory import wave_loads
 
 ExternalLoad = Callable[[float, np.ndarray, np.ndarray], Sequence[float]]
 
@@ -39,29 +39,26 @@ ExternalLoad = Callable[[float, np.ndarray, np.ndarray], Sequence[float]]
 @dataclass(frozen=True)
 class SixDofResult:
     """Reference trajectory on ``t`` (T,): ``eta`` (T, 6) = (x, y, z (m), phi, theta, psi (rad))
-    NED, ``nu`` (T, 6) = (u, v, w (m/s), p, q, r (rad/s)) FRD."""
+    NED, ``nu`` (T, 6) = (u, v, w (m/s), p, q, r (rad/s)) FRD, ``depth_integral`` (T,) the
+    depth hold's integrator (m s, :func:`odrc.six_dof.depth_integral_rate`)."""
 
     t: np.ndarray
     eta: np.ndarray
     nu: np.ndarray
-    S: np.ndarray | None = None
+    depth_integral: np.ndarray | None = None
 
 
-def strip_load_at(block: Sequence[float], t: float, S: float, eta: np.ndarray, nu: np.ndarray) -> np.ndarray:
-    """The strip-theory load (6,) (N, N m; body FRD about CG) on the hull at pose ``eta``,
-    velocity ``nu`` and displacement S along the waves (:func:`odrc.strip_theory.wave_loads`)."""
+def strip_load_at(block: Sequence[float], t: float, displacement: Sequence[float], eta: np.ndarray,
+                  nu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The strip-theory load (6,) (N, N m; body FRD about CG) on the hull at pose ``eta`` and
+    velocity ``nu`` with its ``displacement`` (dn, de) relative to the water (m, NED), and the
+    waves' orbital velocity (3,) at the CG (m/s, body FRD) (:func:`odrc.strip_theory.wave_loads`)."""
     R = rotation_matrix(float(eta[3]), float(eta[4]), float(eta[5]))
     vel = R @ np.asarray(nu[:3], dtype=float)
-    proj = float(vel[0] * block[COS_CHI] + vel[1] * block[SIN_CHI])
-    return np.array(wave_loads(block, 0, t, S, R.ravel().tolist(), float(eta[2]), proj,
-                               float(nu[3]), float(nu[4]), float(nu[5])))
-
-
-def orbital_velocity_at(block: Sequence[float], t: float, S: float, eta: np.ndarray) -> np.ndarray:
-    """The waves' orbital velocity (3,) at the CG (m/s, body FRD) at pose ``eta`` and
-    displacement S (:func:`odrc.strip_theory.orbital_velocity`)."""
-    R = rotation_matrix(float(eta[3]), float(eta[4]), float(eta[5]))
-    return np.array(orbital_velocity(block, 0, t, S, R.ravel().tolist(), float(eta[2])))
+    out = wave_loads(block, 0, t, float(displacement[0]), float(displacement[1]), R.ravel().tolist(),
+                     float(eta[2]), float(vel[0]), float(vel[1]), float(vel[2]),
+                     float(nu[3]), float(nu[4]), float(nu[5]))
+    return np.array(out[:6]), np.array(out[6:])
 
 
 def reference_6dof(params: SixDofParams, t_grid: np.ndarray, rudder_of_t: Callable[[float], float], *,
@@ -85,9 +82,10 @@ def reference_6dof(params: SixDofParams, t_grid: np.ndarray, rudder_of_t: Callab
         External generalised force (N, N m), body FRD about CG.
     strip_block : float sequence, optional
         A block of :func:`odrc.strip_theory.strip_parameters` (built with z_axis_m = -BG, so
-        that its moments are about the CG): its load is added to ``tau_ext``, with S
-        integrated from 0 (``SixDofResult.S``), and the hydrodynamic forces act on the
-        velocity relative to its orbital velocity.
+        that its moments are about the CG): its load is added to ``tau_ext``, with the
+        phases of the displacement from eta0 (the hull starts at the phase origin, as the
+        plant's), and the hydrodynamic forces act on the velocity relative to its orbital
+        velocity.
     rtol, atol, max_step, method
         Passed to ``solve_ivp``; ``max_step`` keeps the step below the rudder series'
         features.
@@ -101,26 +99,20 @@ def reference_6dof(params: SixDofParams, t_grid: np.ndarray, rudder_of_t: Callab
     if nu0 is not None:
         s0[6:] = np.asarray(nu0, dtype=float).reshape(6)
     block = None if strip_block is None else [float(x) for x in strip_block]
-    if block is not None:
-        s0 = np.append(s0, 0.0)
-    ex, ey = (0.0, 0.0) if block is None else (block[COS_CHI], block[SIN_CHI])
+    n0, e0 = float(s0[0]), float(s0[1])
+    s0 = np.append(s0, 0.0)             # the depth hold's integrator, from 0 as the plant's
 
     def rhs(t: float, s: np.ndarray) -> np.ndarray:
         eta, nu = s[:6], s[6:12]
         load = None if tau_ext is None else np.asarray(tau_ext(t, eta, nu), dtype=float).reshape(6)
         orb = None
         if block is not None:
-            strip = strip_load_at(block, t, float(s[12]), eta, nu)
+            strip, orb = strip_load_at(block, t, (s[0] - n0, s[1] - e0), eta, nu)
             load = strip if load is None else load + strip
-            orb = orbital_velocity_at(block, t, float(s[12]), eta)
-        out = six_dof_derivative(params, t, s[:12], float(rudder_of_t(t)), load, orb)
-        if block is None:
-            return out
-        return np.append(out, out[0] * ex + out[1] * ey)
+        return six_dof_derivative(params, t, s, float(rudder_of_t(t)), load, orb)
 
     sol = solve_ivp(rhs, (t_grid[0], t_grid[-1]), s0, method=method, t_eval=t_grid, rtol=rtol,
                     atol=atol, max_step=max_step)
     if not sol.success:
         raise SimulationError(f"reference_6dof: solve_ivp failed: {sol.message}")
-    return SixDofResult(sol.t, sol.y[:6].T.copy(), sol.y[6:12].T.copy(),
-                        None if block is None else sol.y[12].copy())
+    return SixDofResult(sol.t, sol.y[:6].T.copy(), sol.y[6:12].T.copy(), sol.y[12].copy())

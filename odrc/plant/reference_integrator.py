@@ -10,12 +10,13 @@ plant's own variables (NED / FRD):
     y' = u sin psi + v cos psi + c_e(t)               east (m)
     theta_i' = omega_e,i                              wave phases, d = sum gain_i cos theta_i
 
-with omega_e,i constant ("none", "fixed") or omega_i - k_i (V_rel . e_wave) ("follow"), k_i
+with omega_e,i constant ("none", "fixed") or omega_i - k_i (V_rel . e_i) ("follow"), k_i
 the finite-depth wave number (:func:`odrc.wave_kinematics.wave_number`, h = the seabed
-depth).  Load mode "strip": d is replaced by the strip-theory load of
-:func:`odrc.strip_theory.wave_loads` (the same function: it is the physics; this reference
-checks its coupling to MuJoCo) on the level hull at the start depth, heading psi, rates
-(0, 0, r), with S' = V_rel . e_wave integrated alongside, and v', r' get T^-1 [Y, N];
+depth) and e_i the component's direction.  Load mode "strip": d is replaced by the
+strip-theory load of :func:`odrc.strip_theory.wave_loads` (the same function: it is the
+physics; this reference checks its coupling to MuJoCo) on the level hull at the start depth,
+heading psi, rates (0, 0, r), at the position relative to the water (x, y before the current's
+drift is added), and v', r' get T^-1 [Y, N];
 ``d`` of the result is then Y (N).  Roll, pitch and heave stay at trim and are not integrated.  u, v are relative to
 the water: the current moves the position only.  ``delta(t)`` is the logged actual rudder
 angle (the plant's servo is not modelled here), so the comparison checks the hydrodynamics
@@ -114,18 +115,19 @@ def reference_trajectory(config: PlantConfig, t_grid: np.ndarray, rudder_of_t: C
     omega = np.array(wv.frequencies_rad_s, dtype=float)
     w_e = omega if follow else config.encounter_frequencies()
     kappa = wave_number(omega, config.seabed_depth_m)
+    chi = wv.component_directions_rad
+    ex, ey = np.cos(chi), np.sin(chi)
     strip = wv.load == "strip"
     if strip:
-        block = strip_parameters(neutral_spheroid(), wv.amplitudes_m, omega, wv.phases_rad, wv.direction_rad,
-                                 config.seabed_depth_m, n_strips=wv.strips).tolist()
+        block = strip_parameters(neutral_spheroid(), wv.amplitudes_m, omega, wv.phases_rad, chi,
+                                 config.seabed_depth_m, n_strips=wv.strips, ramp_s=wv.effective_ramp_s).tolist()
         t_inv = np.linalg.inv(model.T)
         eps = np.array(wv.phases_rad, dtype=float)
         depth = config.start_depth_m
 
-        def strip_yn(t: float, S: float, psi: float, r: float, proj: float) -> tuple[float, float]:
-            loads = wave_loads(block, 0, t, S, rotation_ned(psi), depth, proj, 0.0, 0.0, r)
+        def strip_yn(t: float, dn: float, de: float, psi: float, r: float, vn: float, ve: float) -> tuple[float, float]:
+            loads = wave_loads(block, 0, t, dn, de, rotation_ned(psi), depth, vn, ve, 0.0, 0.0, 0.0, r)
             return loads[1], loads[5]
-    ex, ey = np.cos(wv.direction_rad), np.sin(wv.direction_rad)
     u0, ku = config.speed_m_s, 1.0 / config.speed_time_constant_s
     sampled = SampledCurrent(config, float(t_grid[-1])) if current_of_t is None else None
     cur = (lambda t: (0.0, 0.0)) if sampled is not None else current_of_t
@@ -136,7 +138,7 @@ def reference_trajectory(config: PlantConfig, t_grid: np.ndarray, rudder_of_t: C
         cp, sp = np.cos(psi), np.sin(psi)
         vn, ve = u * cp - v * sp, u * sp + v * cp
         if strip:
-            fy, fn = strip_yn(t, s[-1], psi, r, vn * ex + ve * ey)
+            fy, fn = strip_yn(t, s[4], s[5], psi, r, vn, ve)
             vdot, rdot = model.sway_yaw_acceleration(v, r, float(rudder_of_t(t)), 0.0)
             vdot, rdot = vdot + t_inv[0, 0] * fy + t_inv[0, 1] * fn, rdot + t_inv[1, 0] * fy + t_inv[1, 1] * fn
         else:
@@ -148,24 +150,22 @@ def reference_trajectory(config: PlantConfig, t_grid: np.ndarray, rudder_of_t: C
         out[1], out[2], out[3] = vdot, rdot, r
         out[4], out[5] = vn + cn, ve + ce
         out[6:6 + n] = w_e - kappa * (vn * ex + ve * ey) if follow else w_e
-        if strip:
-            out[-1] = vn * ex + ve * ey
         return out
 
     s0 = np.concatenate([[u0, config.v0_m_s, config.r0_rad_s, config.psi0_rad, 0.0, 0.0],
-                         np.array(wv.phases_rad, dtype=float), [0.0] if strip else []])
+                         np.array(wv.phases_rad, dtype=float)])
     sol = solve_ivp(rhs, (t_grid[0], t_grid[-1]), s0, method="DOP853", t_eval=t_grid,
                     rtol=rtol, atol=atol, max_step=max_step)
     if not sol.success:
         raise SimulationError(f"reference_trajectory: solve_ivp failed ({sol.message})")
     y = sol.y
+    yw = y.copy()       # the displacement relative to the water, before the current's drift is added
     if sampled is not None:
         y[4:6] += (sampled.integral(t_grid) - sampled.integral(t_grid[:1])).T
     theta = y[6:6 + n]
     if strip:
-        d = np.array([strip_yn(t, S, psi, r, (u * np.cos(psi) - v * np.sin(psi)) * ex
-                               + (u * np.sin(psi) + v * np.cos(psi)) * ey)[0]
-                      for t, S, psi, r, u, v in zip(t_grid, y[-1], y[3], y[2], y[0], y[1])])
+        d = np.array([strip_yn(t, dn, de, psi, r, u * np.cos(psi) - v * np.sin(psi), u * np.sin(psi) + v * np.cos(psi))[0]
+                      for t, dn, de, psi, r, u, v in zip(t_grid, yw[4], yw[5], y[3], y[2], y[0], y[1])])
     else:
         d = gains @ np.cos(theta) if n else np.zeros(t_grid.size)
     return ReferenceResult(t_grid, y[0], y[1], y[2], y[3], y[4], y[5], theta, d)

@@ -167,10 +167,14 @@ def build_sea(sc: Scenario, seed: int | None = None) -> Sea:
         gains = waves.froude_krylov_gains(omega, amplitude, w["load_depth_m"], HULL_MASS_KG / RHO_SEAWATER_KG_M3,
                                           encounter_angle_rad=beta,
                                           water_depth_m=water_depth)
+        if spreading != "none":
+            # the athwartships force of a component from the other side of the heading points the
+            # other way: |sin beta| of the long-crested gain, with the sign of sin beta per component
+            gains = gains * np.where(np.sin(beta) < 0.0, -1.0, 1.0)
     else:
         gains = amplitude
     # Components in the spectrum's far tail carry nothing and make the exosystem unobservable.
-    # (|gain|: a component from the other side of the heading pushes the other way)
+    # (|gain|: a spread sea's components from the other side of the heading have negative gains)
     keep = np.abs(gains) > MIN_RELATIVE_GAIN * np.max(np.abs(gains)) if gains.size else gains.astype(bool)
     if w["gains"] is not None:
         keep[:] = True
@@ -279,7 +283,7 @@ def build_plant_config(sc: Scenario, seed: int | None = None, sea: Sea | None = 
                       strips=sea.strips,
                       # long-crested: () so the config stays that of a sea without spreading
                       directions_rad=() if sea.long_crested else tuple(sea.directions_rad),
-                      ramp_s=sc.sections["wave"]["ramp_s"] if sea.load == "strip" else None)
+                      ramp_s=sc.sections["wave"]["ramp_s"])
     return PlantConfig(model=build_model(sc), physics_dt_s=p["physics_dt_s"], integrator=p["integrator"],
                        wave=wave, current=current, rudder_limit_rad=math.radians(r["limit_deg"]),
                        rudder_rate_rad_s=math.radians(r["rate_deg_s"]), seabed_depth_m=p["seabed_depth_m"],

@@ -96,14 +96,27 @@ on).  Two terms complete the accelerations to second order, both at the CG:
   forces); force rho V (u . grad) u, acting on the axis like the linear Froude-Krylov force;
 * diffraction: the rate of change of the velocity the section sees also has the section's
   vertical velocity across the depth gradient, w_s du/dz (the horizontal part is the
-  encounter frequency above); force diag(k1 rho V, A_h, A_v) R^T w_s du/dz at the CG.
+  encounter frequency above); force diag(k1 rho V, A_h, A_v) R^T w_s du/dz at the CG (the
+  added masses in the body frame here, while the linear term splits C_a by world direction:
+  the same for a level hull).
 
 The velocity gradient of component i is symmetric and trace-free (irrotational,
 incompressible): with s along e_i, du_e/ds = -dw/dz = k a omega F_h sin(theta) and
-du_e/dz = dw/ds = -k a omega F_v cos(theta).  A hull that follows the water's orbits then
-feels the material acceleration along its path, whose mean is zero (closed orbits); the
-moments of the second-order forces about the CG other than the Froude-Krylov lever are of
-higher order in k L and are left out.
+du_e/dz = dw/ds = -k a omega F_v cos(theta).  A hull carried with the water then feels, point
+by point, its masses times the water particle's acceleration, the derivative of the
+particle's velocity: the mean over a time T is (mass) (u(T) - u(0)) / T, which goes to zero
+(tests/test_strip_theory.py checks the identity along a particle path).  The moments of the
+second-order forces about the CG other than the Froude-Krylov lever are of higher order in
+k L and are left out.
+
+The diffraction part follows the rate of change of the water velocity along the *section's*
+path (Newman's operator, the encounter frequency), as the linear term does.  For a small body
+the literature (G.I. Taylor 1928, Auton, Hunt & Prud'homme 1988) takes the water's own
+material derivative, (rho V + A) Du/Dt - A dV/dt, instead; the two agree for a hull that
+moves with the water and differ for one held still in the cross-flow plane: there the mean
+suction would be (rho V + A_v) <(u . grad) u>, 1.85 times rho V <(u . grad) u> (578 N instead
+of 312 N at 5 m in a 4 m sea).  Which holds for a slender hull at forward speed (Rainey 1989
+has further terms) is open here; the depth hold's integral action takes out either mean.
 
 Orbital velocity (the last three values of :func:`wave_loads`, :func:`orbital_velocity`): the
 Airy velocity of the water at the CG, body FRD, with the same phases and depth functions; the
@@ -257,6 +270,14 @@ def strip_parameters(spheroid: Spheroid, amplitudes_m, frequencies_rad_s, phases
     return out
 
 
+def ramp_factor(t: float, ramp_s: float) -> float:
+    """r(t) of the sea's ramp-in (:func:`strip_parameters`): (1 - cos(pi t / T_r)) / 2 for
+    0 <= t < T_r, 0 before, 1 from T_r on, and 1 for T_r = 0 (no ramp)."""
+    if ramp_s > 0.0 and t < ramp_s:
+        return 0.5 - 0.5 * math.cos(math.pi * t / ramp_s) if t > 0.0 else 0.0
+    return 1.0
+
+
 def wave_loads(sb, o: int, t: float, dn: float, de: float, R, depth: float,
                vn: float, ve: float, vd: float, p: float, q: float, r: float):
     """Wave force and moment on the hull and the waves' velocity at its CG.
@@ -294,10 +315,7 @@ def wave_loads(sb, o: int, t: float, dn: float, de: float, R, depth: float,
     ns, nc = int(sb[o + NS]), int(sb[o + NC])
     h, zc, x0, dx, k1 = sb[o + DEPTH], sb[o + Z_AXIS], sb[o + X0], sb[o + DX], sb[o + K1]
     cav = sb[o + CA_RATIO]
-    ramp = 1.0
-    tr = sb[o + RAMP_S]
-    if tr > 0.0 and t < tr:
-        ramp = 0.5 - 0.5 * math.cos(math.pi * t / tr) if t > 0.0 else 0.0
+    ramp = ramp_factor(t, sb[o + RAMP_S])
     r0, r1, r2, r3, r4, r5, r6, r7, r8 = R[0], R[1], R[2], R[3], R[4], R[5], R[6], R[7], R[8]
     # world angular velocity (NED); the horizontal velocity of a strip point is
     # V + omega x R (0, 0, zc) + xi_j omega x R (1, 0, 0): the axis point's (pn, pe) and the

@@ -28,6 +28,7 @@ import numpy as np
 
 from .errors import ConfigError
 from .scenario import Scenario
+from .strip_theory import ramp_factor
 from .wave_kinematics import surface_elevation, wave_number
 
 CAMERAS = ("track", "free")
@@ -59,6 +60,8 @@ class SeaSurface:
         component (long-crested), or (N,) one per component (short-crested)
     cells : cells along each side
     span_m : side of the square (m)
+    ramp_s : the sea's ramp-in time (s; ``WaveConfig.effective_ramp_s``): the surface is drawn
+        with the amplitudes the plant's loads use, r(t) a_i (:func:`odrc.strip_theory.ramp_factor`)
     """
 
     amplitudes_m: np.ndarray
@@ -66,6 +69,7 @@ class SeaSurface:
     direction_rad: float | np.ndarray
     cells: int = 40
     span_m: float = 80.0
+    ramp_s: float = 0.0
     _scale: float = field(init=False, repr=False, default=1.0)
 
     def __post_init__(self) -> None:
@@ -133,12 +137,13 @@ def sea_of_run(plant: Any, sc: Scenario | None = None, sea: Any = None) -> SeaSu
     if a.size == 0:
         a = _amplitudes_from_scenario(sc, sea, n)
     if wv.encounter == "follow":
-        k = np.array(kernel.wave_rows(plant._hydro.params)[:, 3])
+        rows = kernel.wave_rows(plant._hydro.params)
+        k = np.hypot(rows[:, 3], rows[:, 4])         # |kappa_i| = k_i
     else:
         k = wave_number(np.asarray(wv.frequencies_rad_s, dtype=float), cfg.seabed_depth_m)
     if a.size != n or k.size != n:
         raise ConfigError(f"sea surface: {a.size} amplitudes and {k.size} wave numbers for {n} wave components")
-    return SeaSurface(a, k, wv.component_directions_rad)
+    return SeaSurface(a, k, wv.component_directions_rad, ramp_s=wv.effective_ramp_s)
 
 
 def _amplitudes_from_scenario(sc: Scenario | None, sea: Any, n: int) -> np.ndarray:
@@ -184,7 +189,7 @@ def sea_triangles(sea: SeaSurface, plant: Any) -> tuple[np.ndarray, np.ndarray, 
     """
     hn, he = hull_position_ned(plant)
     north, east = sea.grid(hn, he)
-    eta = sea.elevation(plant.wave_phases(), hn, he, north, east)
+    eta = sea.elevation(plant.wave_phases(), hn, he, north, east) * ramp_factor(plant.time, sea.ramp_s)
     nodes = np.stack([north, -east, eta], axis=-1)             # (n+1, n+1, 3), NWU
     a, b = nodes[:-1, :-1], nodes[1:, :-1]                      # (i, j), (i+1, j): b - a along +x
     c, d = nodes[1:, 1:], nodes[:-1, 1:]                        # (i+1, j+1), (i, j+1): d - a along -y

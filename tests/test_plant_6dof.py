@@ -136,7 +136,8 @@ def run_logged(cfg, logic, t_end, per_control=10):
     at every physics step."""
     keys = ("t", "x", "y", "z", "roll", "pitch", "psi_unwrapped", "u", "v", "w", "p", "q", "r")
     log, t_fine, rudder_fine, S = fly_logged(cfg, logic, t_end, lambda m: {k: getattr(m, k) for k in keys},
-                                             per_control, at_end=lambda plant: plant.water_displacement())
+                                             per_control, at_end=lambda plant: (plant.water_displacement(),
+                                                                                 plant._hydro.state[kernel.ZI]))
     return log, (lambda s: float(np.interp(s, t_fine, rudder_fine))), S
 
 
@@ -181,15 +182,19 @@ def test_mujoco_6dof_matches_reference_rudder_series():
 
 def test_mujoco_6dof_matches_reference_strip_sea():
     """Strip-theory load (1 m and 0.6 m components from 40 deg, encounter following the hull,
-    20 strips, axis BG above the CG; hydrodynamic forces on the velocity relative to the
-    orbital velocity in both), zigzag, 100 s; roll, pitch and heave moved (measured: psi
-    1.2e-7 rad, roll 1.0e-8 rad, pitch 1.0e-8 rad, u 7.8e-8 m/s, z 2.3e-7 m, y 2.7e-6 m)."""
+    20 strips, axis BG above the CG, second order and the 30 s ramp on; hydrodynamic forces on
+    the velocity relative to the orbital velocity in both; the depth hold's integrator a kernel
+    state in the plant, a 13th state in the reference), zigzag, 100 s; roll, pitch and heave
+    moved (measured: psi 2.1e-7 rad, roll 2.7e-8 rad, pitch 1.6e-8 rad, u 2.2e-7 m/s, z 5.9e-7 m,
+    y 7.7e-6 m)."""
     cfg = six_cfg(wave=strip_wave())
     log, ref, err_eta, err_nu, S = compare_with_reference(cfg, zigzag(10 * DEG, -1.0), strip=True)
     print("strip sea: max errors eta", err_eta, "nu", err_nu)
     assert_close(err_eta, err_nu)
     # no current: the displacement relative to the water is the position (the reference's phases)
-    np.testing.assert_allclose(S, [log["x"][-1], log["y"][-1]], rtol=0.0, atol=1e-12)
+    np.testing.assert_allclose(S[0], [log["x"][-1], log["y"][-1]], rtol=0.0, atol=1e-12)
+    # the depth hold's integrator: the kernel's own RK4-integrated state against the reference's
+    assert abs(S[1]) > 1e-3 and abs(S[1] - ref.depth_integral[-1]) < 1e-4, (S[1], ref.depth_integral[-1])
     assert np.max(np.abs(log["roll"])) > 1e-3 and np.max(np.abs(log["pitch"])) > 1e-4
     assert np.max(np.abs(log["z"] - cfg.start_depth_m)) > 1e-3
 
@@ -248,14 +253,13 @@ def test_free_decay_periods():
 # -- (d), (e) a 4 m beam sea ------------------------------------------------------------------
 
 def test_beam_sea_4m_roll_pitch_heave_in_the_log(tmp_path):
-    """H1/3 = 4 m, waves 90 deg to the heading, 30 components, strip load, dof 6, 600 s with
-    the PID controller: roll, pitch and heave in log.csv, non-zero and bounded; roll's zero
-    up-crossing period within 25 % of the damped natural period (measured with the relative
-    velocity, the diffraction force at the CG and the hull's added mass as the diffraction mass:
-    significant amplitudes roll 0.117 rad, pitch 0.025 rad, heave 1.69 m, mean depth 8.38 m
-    from 5 m; up-crossing period 7.69 s against
-    6.38 s; the roll spectrum peaks at the excitation's 0.69 rad/s; before: roll 0.214 rad,
-    pitch 0.078 rad, heave 2.55 m, mean depth 5.9 m)."""
+    """H1/3 = 4 m, long-crested waves 90 deg to the heading, 30 components, strip load, dof 6,
+    600 s with the PID controller: roll, pitch and heave in log.csv, non-zero and bounded; roll's
+    zero up-crossing period within 25 % of the damped natural period; the mean depth stays at
+    the depth hold's (measured: significant amplitudes roll 0.152 rad, pitch 0.054 rad, heave
+    1.74 m, mean depth 5.04 m from 5 m; up-crossing period 6.85 s against 6.38 s; the roll
+    spectrum peaks at the excitation's 0.69 rad/s; before the second-order load and the depth
+    hold's integral action the mean depth was 8.38 m)."""
     from scipy.signal import welch
     from odrc.runner import run_scenario
     from odrc.scenario import load_scenario
@@ -420,8 +424,9 @@ def test_hull_at_rest_follows_a_long_beam_wave_and_heels_to_the_apparent_gravity
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="open: the 6-DOF hull still heaves and pitches down to the seabed in "
-                   "`shallow` (measured minimum keel clearance -0.002 m in 300 s); docs/six-dof.md, Known limits")
+@pytest.mark.xfail(strict=True, reason="open: the 6-DOF hull grazes the seabed in `shallow` (0.4 m under the keel, "
+                   "pitch up to 0.11 rad; measured minimum keel clearance -2.7e-5 m in 300 s); docs/six-dof.md, "
+                   "Known limits")
 def test_shallow_never_touches_the_seabed(tmp_path):
     """`shallow` (seabed 5 m, start 4 m, 2 m sea, strip load, dof 6), 300 s with ODRC: the lowest
     point of the collision capsule (radius 0.6 m, axis +-2.26 m, mjcf/auv.xml), at depth

@@ -51,8 +51,8 @@ def test_suite_passes_on_main():
 def test_worsened_controller_fails_naming_the_metrics():
     """R x 100 (a much lazier rudder) makes ODRC's heading error worse: the case fails on it.
 
-    (Not LQR: with R = 5 its rudder sits at the angle limit 10 % of the time on moderate,
-    and R x 100 *lowers* its heading error; PID does not use R at all.)
+    (Not LQR: R x 100 changes its heading error on moderate by about 1 %, inside the noise of
+    a tolerance check; PID does not use R at all.)
     """
     cases = []
     for name, ctrl in (("moderate", "odrc"), ("heading-steps", "odrc")):

@@ -361,3 +361,34 @@ def test_scalar_form_in_mujoco_coordinates_matches_the_reference_over_100_s():
     # every degree of freedom moved: u, v, w (m/s) by > 1 cm/s, p, q, r and the angles by > 0.5 degree
     assert np.all(np.ptp(ref.nu[:, :3], axis=0) > 0.01)
     assert np.all(np.ptp(ref.eta[:, 3:], axis=0) > math.radians(0.5))
+
+
+def test_depth_hold_integral_scalar_form_equals_matrix_form_with_saturation():
+    """The depth hold with its integrator state I: nu' of the scalar form (kernel) equals the
+    matrix form at random states and integrator values, a third of them beyond the 20 deg
+    limit of K_i I (saturated), and the integrator's rate (conditional integration: 0 once
+    saturated and still growing) is the same in both forms."""
+    from odrc.six_dof import (body_accelerations, depth_integral_rate, scalar_accelerations,
+                              scalar_depth_integral_rate, scalar_parameters, six_dof_params)
+    prm = six_dof_params(speed_m_s=2.0, depth_hold_m=5.0)
+    c = scalar_parameters(prm)
+    rng = np.random.default_rng(7)
+    lim = prm.depth_integral_limit_rad / prm.depth_integral_gain
+    saturated = 0
+    for _ in range(300):
+        eta = np.array([0.0, 0.0, rng.uniform(2.0, 8.0), *rng.uniform(-0.3, 0.3, 2), rng.uniform(-3, 3)])
+        nu = np.array([rng.uniform(1.5, 2.5), *rng.normal(0.0, 0.1, 2), *rng.normal(0.0, 0.05, 3)])
+        zi = float(rng.uniform(-2.0, 2.0) * lim)
+        saturated += abs(zi) > lim
+        ref = body_accelerations(prm, eta, nu, 0.05, depth_integral_m_s=zi)
+        cph, sph, cth, sth = math.cos(eta[3]), math.sin(eta[3]), math.cos(eta[4]), math.sin(eta[4])
+        got = scalar_accelerations(c, *nu, sth, cth * sph, cth * cph, 0.05, depth=eta[2], zint=zi)
+        np.testing.assert_allclose(got, ref, rtol=1e-10, atol=1e-12)
+        assert scalar_depth_integral_rate(c, eta[2], zi) == depth_integral_rate(prm, eta[2], zi)
+        if abs(zi) > lim and (eta[2] - 5.0) * zi > 0:
+            assert depth_integral_rate(prm, eta[2], zi) == 0.0
+    assert saturated > 50
+    # the integral term moves the planes: the same state with I = 0 and I at the limit differ
+    eta, nu = np.array([0, 0, 5.0, 0, 0, 0]), np.array([2.0, 0, 0, 0, 0, 0])
+    assert body_accelerations(prm, eta, nu, 0.0, depth_integral_m_s=lim)[4] != body_accelerations(prm, eta, nu, 0.0)[4]
+

@@ -277,7 +277,15 @@ def test_plant_config_strip_mode_checks():
         WaveConfig((0.5,), (1.0,), encounter="follow", amplitudes_m=(1.0,), load="strip", strips=0)
     with pytest.raises(ConfigError, match="^wave.load"):
         WaveConfig(load="morison")
+    with pytest.raises(ConfigError, match="^wave.ramp_s = 5.0: only load \"strip\" has a ramp"):
+        WaveConfig((0.5,), (1.0,), ramp_s=5.0)
+    with pytest.raises(ConfigError, match="^wave.ramp_s"):
+        WaveConfig((0.5,), (1.0,), encounter="follow", amplitudes_m=(1.0,), load="strip", ramp_s=-1.0)
+    assert WaveConfig((0.5,), (1.0,)).effective_ramp_s == 0.0
     wave = WaveConfig((0.5,), (1.0,), encounter="follow", amplitudes_m=(1.0,), load="strip")
+    assert wave.effective_ramp_s == 30.0
+    assert WaveConfig((0.5,), (1.0,), encounter="follow", amplitudes_m=(1.0,), load="strip",
+                      ramp_s=0.0).effective_ramp_s == 0.0
     with pytest.raises(ConfigError, match="mass matrix T"):
         PlantConfig(printed_model(), wave=wave)
     PlantConfig(coefficient_model(), wave=wave)
@@ -403,25 +411,35 @@ def test_short_crested_load_is_the_sum_of_its_components():
         strip_parameters(HULL, a, w, eps, [0.1, 0.2], 20.0)
 
 
-def test_second_order_cancels_the_mean_force_along_a_particle_path():
-    """A one-strip hull carried along a water particle's path (integrated with solve_ivp in a
-    regular wave, 5 periods): the mean vertical force of the linear load sampled there is the
-    rectified -(rho V + A) <(u . grad) u>, a downward force (the sinkage of the first-order
-    load); with the second-order terms the mean is below 5 % of it (the material acceleration
-    along a closed orbit has zero mean)."""
+def test_second_order_load_along_a_particle_path_is_the_particles_acceleration():
+    """A one-strip hull carried along a water particle's path (solve_ivp, 5 periods of a
+    regular wave in 30 m of water): with the second-order terms the load is, point by point,
+    diag((1 + k1) rho V, 2 rho V, 2 rho V) times the particle's acceleration (rel 1e-4 of its
+    peak), so its mean is the boundary term (mass) (w(T) - w(0)) / T of the open (Stokes
+    drift) path; the linear load alone rectifies into a downward mean -(rho V + A)
+    <(u . grad) u> more than 10 times that (the sinkage of the first-order load)."""
     from scipy.integrate import solve_ivp
     w, a, h = 0.6, 1.0, 30.0
-    T = 2 * math.pi / w
+    T = 5 * 2 * math.pi / w
     R = rotation_ned(0.0)
-    means = {}
+    mass = RHO * V * np.array([1.0 + lamb_coefficients(HULL).k1, 2.0, 2.0])
+    ts = np.linspace(0.0, T, 2001)
+    loads_at = {}
     for so in (False, True):
         blk = strip_parameters(HULL, [a], [w], [0.0], math.pi / 2, h, n_strips=1, second_order=so).tolist()
 
         def vel(t, p, blk=blk):
             return np.array(orbital_velocity(blk, 0, t, p[0], p[1], R, p[2]))   # level, psi 0: FRD = NED
-        ts = np.linspace(0.0, 5 * T, 2001)
-        sol = solve_ivp(vel, (0.0, 5 * T), [0.0, 0.0, 5.0], rtol=1e-10, atol=1e-12, t_eval=ts)
-        fz = [wave_loads(blk, 0, t, p[0], p[1], R, p[2], *vel(t, p), 0.0, 0.0, 0.0)[2] for t, p in zip(ts, sol.y.T)]
-        means[so] = float(np.mean(fz[:-1]))
-    assert means[False] > 10.0                   # down (FRD z), the rectified first-order load
-    assert abs(means[True]) < 0.05 * means[False]
+        sol = solve_ivp(vel, (0.0, T), [0.0, 0.0, 5.0], rtol=1e-11, atol=1e-12, t_eval=ts, dense_output=True)
+        loads_at[so] = np.array([wave_loads(blk, 0, t, p[0], p[1], R, p[2], *vel(t, p), 0.0, 0.0, 0.0)[:3]
+                                 for t, p in zip(ts, sol.y.T)])
+        if so:
+            dt = 1e-4
+            acc = np.array([(vel(t + dt, sol.sol(t + dt)) - vel(t - dt, sol.sol(t - dt))) / (2 * dt)
+                            for t in ts[1:-1]])
+            np.testing.assert_allclose(loads_at[so][1:-1], mass * acc, rtol=0.0,
+                                       atol=1e-4 * np.abs(mass * acc).max())
+            boundary = mass[2] * (vel(T, sol.y[:, -1])[2] - vel(0.0, sol.y[:, 0])[2]) / T
+    mean = {so: float(np.trapezoid(f[:, 2], ts) / T) for so, f in loads_at.items()}
+    assert mean[True] == pytest.approx(boundary, rel=0.02, abs=0.05)
+    assert mean[False] > 10.0 * abs(mean[True]) and mean[False] > 10.0      # down (FRD z)

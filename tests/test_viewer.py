@@ -18,8 +18,9 @@ import pytest
 from odrc.plant import Plant
 from odrc.runner import prepare_run
 from odrc.scenario import load_scenario
+from odrc.strip_theory import ramp_factor
 from odrc.viewer import add_sea_geoms, hull_camera, hull_position_ned, sea_of_run, sea_triangles
-from odrc.wave_kinematics import surface_elevation
+from odrc.wave_kinematics import surface_elevation, wave_number
 
 
 def test_surface_elevation_is_the_direct_sum():
@@ -65,6 +66,12 @@ def test_the_sea_of_the_run_has_the_plants_phase_at_the_hull(moderate):
     np.testing.assert_allclose(eta_hull, np.sum(sea.amplitudes_m * np.cos(theta)), rtol=0, atol=1e-12)
     m = plant.measurement()
     assert (hn, he) == pytest.approx((m.x, m.y), abs=1e-12)
+    # the waves' real lengths (finite depth) and directions (short-crested), the plant's ramp
+    wv = setup.plant.wave
+    np.testing.assert_allclose(sea.wave_numbers_rad_m, wave_number(np.array(wv.frequencies_rad_s),
+                                                                   setup.plant.seabed_depth_m), rtol=1e-12)
+    np.testing.assert_array_equal(sea.direction_rad, wv.component_directions_rad)
+    assert len(set(np.round(sea.direction_rad, 6))) > 1 and sea.ramp_s == wv.effective_ramp_s == 30.0
 
 
 def test_every_triangle_vertex_and_every_geom_sits_on_the_elevation(moderate):
@@ -72,6 +79,14 @@ def test_every_triangle_vertex_and_every_geom_sits_on_the_elevation(moderate):
     plant.reset()
     plant.step(-0.05, 1000)
     sea = sea_of_run(plant, sc, setup.sea)
+    # during the 30 s ramp-in the surface is drawn at r(t) of the amplitudes, as the loads see it
+    r = ramp_factor(plant.time, sea.ramp_s)
+    assert 0.0 < r < 0.1
+    origin, _, _ = sea_triangles(sea, plant)
+    hn, he = hull_position_ned(plant)
+    np.testing.assert_allclose(origin[:, 2], r * sea.elevation(plant.wave_phases(), hn, he, origin[:, 0],
+                                                               -origin[:, 1]), atol=1e-12)
+    plant.step(-0.05, 8000)                        # past the ramp: the full sea
     hn, he = hull_position_ned(plant)
     theta = plant.wave_phases()
     scn = mujoco.MjvScene(plant.model, 2 * sea.cells**2 + 10)

@@ -118,6 +118,10 @@ def reference_trajectory(config: PlantConfig, t_grid: np.ndarray, rudder_of_t: C
     chi = wv.component_directions_rad
     ex, ey = np.cos(chi), np.sin(chi)
     strip = wv.load == "strip"
+    if strip and current_of_t is not None:
+        # the strip load's phases need the position relative to the water, which the states
+        # hold only when the current's drift is added after the integration (the default)
+        raise ValueError("reference_trajectory: load 'strip' takes the config's own current (current_of_t=None)")
     if strip:
         block = strip_parameters(neutral_spheroid(), wv.amplitudes_m, omega, wv.phases_rad, chi,
                                  config.seabed_depth_m, n_strips=wv.strips, ramp_s=wv.effective_ramp_s).tolist()

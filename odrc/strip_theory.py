@@ -131,8 +131,9 @@ integral S xi^2 = V a^2 / 5 for the spheroid, beta = chi - psi: zero in beam (be
 and head or following (0, 180 deg) seas for a level hull, largest at 45 deg (Newman 1977,
 sec. 7.9, the Munk-type wave moment; tests/test_strip_theory.py).
 
-Cost: per component three (cos, sin) pairs (the CG, the first strip, the step) and four
-exponentials (the CG's two depth functions, the first strip's offset from them, the step),
+Cost: per component three (cos, sin) pairs (the CG, the first strip, the step) and three
+exponentials (the CG's depth function, the first strip's offset from it, the step; e^{-2 k h}
+is in the block),
 then the strips by angle-addition and geometric recurrences (equally spaced strips: the phase
 steps by a constant angle, e^{-k z} by a constant factor).  The strip's encounter frequency is
 linear in xi_j, so the loop only sums the accelerations times the strip masses and their first
@@ -167,8 +168,8 @@ HEADER = RAMP_S + 1
 #: m_j xi_j^2 (kg m^2), xi_j the strip's midpoint (m)
 STRIP_COLUMNS = 5
 #: per component (NC rows): a omega (m/s), omega (rad/s), k (rad/m), eps (rad), 1 / (1 - exp(-2 k h)),
-#: cos chi_i, sin chi_i (its propagation direction, NED)
-WAVE_COLUMNS = 7
+#: cos chi_i, sin chi_i (its propagation direction, NED), exp(-2 k h)
+WAVE_COLUMNS = 8
 #: offset of eps in a component's row
 EPS_COLUMN = 3
 
@@ -266,7 +267,7 @@ def strip_parameters(spheroid: Spheroid, amplitudes_m, frequencies_rad_s, phases
     am = added_mass_coefficient * fk
     out[HEADER:HEADER + STRIP_COLUMNS * ns] = np.column_stack([fk, fk * mid, am, am * mid, am * mid * mid]).ravel()
     out[HEADER + STRIP_COLUMNS * ns:] = np.column_stack(
-        [a * w, w, k, eps, -1.0 / np.expm1(-2.0 * k * h), np.cos(chi), np.sin(chi)]).ravel()
+        [a * w, w, k, eps, -1.0 / np.expm1(-2.0 * k * h), np.cos(chi), np.sin(chi), np.exp(-2.0 * k * h)]).ravel()
     return out
 
 
@@ -346,17 +347,19 @@ def wave_loads(sb, o: int, t: float, dn: float, de: float, R, depth: float,
     for i in range(nc):
         b = ws + WAVE_COLUMNS * i
         aw, w, k, eps, cinv, ex, ey = sb[b], sb[b + 1], sb[b + 2], sb[b + 3], sb[b + 4], sb[b + 5], sb[b + 6]
+        e2h = sb[b + 7]
         aw *= ramp
         # e in the body frame: cx along the axis, cz down the body
         cx = r0 * ex + r3 * ey
         cz = r2 * ex + r5 * ey
         thc = eps + w * t - k * (dn * ex + de * ey)
         cc, sc = math.cos(thc), math.sin(thc)
-        # Airy kinematics at the CG
+        # Airy kinematics at the CG: e^{-k z} and e^{-k (2 h - z)} = e^{-2 k h} / e^{-k z}
         eg = math.exp(-k * zg)
-        bg = math.exp(-2.0 * k * (h - zg))
-        uh = aw * eg * (1.0 + bg) * cinv           # a omega F_h
-        uv = aw * eg * (1.0 - bg) * cinv           # a omega F_v
+        emg = e2h / eg if eg > 0.0 else 0.0        # (an underflowed e^{-k z}: e^{-k (2 h - z)} <= it)
+        awc = aw * cinv
+        uh = awc * (eg + emg)                      # a omega F_h
+        uv = awc * (eg - emg)                      # a omega F_v
         ua = uh * cc
         un += ex * ua
         ue += ey * ua
@@ -382,13 +385,12 @@ def wave_loads(sb, o: int, t: float, dn: float, de: float, R, depth: float,
             if derive:
                 q0 = math.exp(-k * (z_first - depth))
                 ep = eg * q0
-                em = eg * bg / q0
+                em = emg / q0 if q0 > 0.0 else 0.0
             else:
                 ep = math.exp(-k * z_first)
-                em = math.exp(-k * (2.0 * h - z_first))
+                em = e2h / ep if ep > 0.0 else 0.0
             qe = math.exp(-k * dz)
             qi = 1.0 / qe
-        awc = aw * cinv
         # strip sums of the accelerations times the masses and their first moments (the
         # encounter frequency wep - kdp xi_j is linear in xi_j, so the loads are these sums)
         g1 = g2 = g3 = g4 = g5 = 0.0
@@ -400,7 +402,7 @@ def wave_loads(sb, o: int, t: float, dn: float, de: float, R, depth: float,
                 zj = z_first + j * dz
                 zj = 0.0 if zj < 0.0 else (h if zj > h else zj)
                 ep = math.exp(-k * zj)
-                em = math.exp(-k * (2.0 * h - zj))
+                em = e2h / ep if ep > 0.0 else 0.0
             g = awc * (ep + em) * sn                 # a omega F_h sin(theta_ij)
             hv = awc * (ep - em) * c                 # a omega F_v cos(theta_ij)
             g1 += g * fk

@@ -443,3 +443,16 @@ def test_second_order_load_along_a_particle_path_is_the_particles_acceleration()
     mean = {so: float(np.trapezoid(f[:, 2], ts) / T) for so, f in loads_at.items()}
     assert mean[True] == pytest.approx(boundary, rel=0.02, abs=0.05)
     assert mean[False] > 10.0 * abs(mean[True]) and mean[False] > 10.0      # down (FRD z)
+
+
+def test_short_waves_deep_down_give_zero_not_nan():
+    """A 20 rad/s component (k = 41 rad/m) at 30 m: e^{-k z} underflows to 0; the load and the
+    orbital velocity are finite (zero for that component), in Python and compiled."""
+    from odrc.plant import fastpath
+    block = strip_parameters(HULL, [0.1, 0.5], [20.0, 0.6], [0.0, 0.3], [0.2, 0.9], 100.0)
+    args = (3.0, 1.0, 2.0, rotation_ned(0.3, 0.1, 0.0), 30.0, 2.0, 0.1, 0.0, 0.0, 0.01, 0.0)
+    a = np.array(wave_loads(block.tolist(), 0, *args))
+    b = np.array(fastpath.jit_kernel()["wave_loads"](block, 0, *args))
+    assert np.all(np.isfinite(a)) and a.tobytes() == b.tobytes()
+    long_only = np.array(wave_loads(strip_parameters(HULL, [0.5], [0.6], [0.3], [0.9], 100.0).tolist(), 0, *args))
+    np.testing.assert_allclose(a, long_only, rtol=1e-12, atol=1e-12)

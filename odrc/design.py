@@ -10,6 +10,7 @@ when a solution does not exist or is not what the theory promises.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -159,7 +160,12 @@ def observer_gain(F: np.ndarray, H: np.ndarray, poles: np.ndarray) -> np.ndarray
 
     H = np.atleast_2d(H)
     try:
-        res = scipy.signal.place_poles(F.T, H.T, poles)
+        with warnings.catch_warnings():
+            # With p > 1 outputs the YT method iterates on the freedom left after the poles, to
+            # condition the eigenvectors; not converging there leaves a valid placement, whose
+            # accuracy is checked below (the strip design's two outputs, Y and N, hit it).
+            warnings.filterwarnings("ignore", message="Convergence was not reached", category=UserWarning)
+            res = scipy.signal.place_poles(F.T, H.T, poles)
     except (ValueError, np.linalg.LinAlgError) as exc:
         raise DesignError(f"observer poles cannot be placed (is (F, H) observable?): {exc}") from exc
     L = res.gain_matrix.T

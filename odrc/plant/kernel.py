@@ -122,7 +122,7 @@ NSTATE = ORB_W + 1                                    # at the last evaluation (
 TWO_PI = 2.0 * math.pi
 
 #: Butcher tableaux (c, a, b) of MuJoCo's integrators (RK4_A, RK4_B of engine_forward.c): the
-#: stage times (:func:`stage_time`) and the kernel's own integrated state (:func:`stage_integral`)
+#: stage times (:func:`stage_time`) and the kernel's own integrated state (:func:`depth_integral`)
 TABLEAU = {
     mujoco.mjtIntegrator.mjINT_RK4: ((0.0, 0.5, 0.5, 1.0),
                                      ((), (0.5,), (0.0, 0.5), (0.0, 0.0, 1.0)),

@@ -173,9 +173,9 @@ def _sweep(args: argparse.Namespace) -> int:
         pair = ("odrc", "lqr")
         out_dir = Path(args.plots) if args.plots else Path(args.out).resolve().parent
         for path in plots.sweep_figures(rows, out_dir, Path(args.out).stem, pair, title=f"sweep on {sc.name}, "
-                                        f"{args.duration:g} s runs"):
+                                        f"{args.duration:g} s runs", controllers=ctrls):
             print(f"odrc sweep: figure {path}", file=sys.stderr)
-        print(plots.summary_by_hs(rows, *pair))
+        print(plots.summary_by_hs(rows, *pair, controllers=ctrls))
     return 1 if res.errors else 0
 
 
@@ -188,7 +188,8 @@ def _sweep_plot(args: argparse.Namespace) -> int:
         raise ConfigError(f"--pair = {args.pair!r}: expected two controllers A,B")
     rows = read_rows(args.csv)
     out_dir = Path(args.plots) if args.plots else Path(args.csv).resolve().parent
-    for path in plots.sweep_figures(rows, out_dir, Path(args.csv).stem, tuple(pair)):
+    # the pair's two controllers lead, the others follow in the CSV's order
+    for path in plots.sweep_figures(rows, out_dir, Path(args.csv).stem, tuple(pair), controllers=pair):
         print(f"odrc sweep-plot: figure {path}", file=sys.stderr)
-    print(plots.summary_by_hs(rows, *pair))
+    print(plots.summary_by_hs(rows, *pair, controllers=pair))
     return 0

@@ -49,15 +49,17 @@ emerging section is not modelled).  Per strip, the force is
   body frame.
 * m_j a_enc is the diffraction force of a slender body: the 2-D added mass of the section
   (a circle of radius R: rho pi R^2, C_a = 1; here averaged over the strip, rho V_j / dx per
-  metre) times the rate of change of the fluid velocity *the moving section sees*,
-  a_enc = d/dt u(p_j(t), t) = du/dt + (V_j . grad) u (Newman eq. 7.142: the operator
-  d/dt - U d/dx acting on the relative motion).  For a linear component the only spatial
-  dependence is the phase, and along the section's path d theta_ij / dt = omega_i - k_i P_j
-  with P_j = V_j . e the section's horizontal velocity relative to the water along e:
-  a_enc = a_loc omega_e,ij / omega_i, omega_e,ij = omega_i - k_i P_j.  The section's own
-  acceleration through still water is not here: its added-mass force is in the
-  manoeuvring coefficients (T of eq. (6)).  The vertical velocity of the section across
-  the depth gradient, a second-order term, is in "Second order" below.
+  metre) times the rate of change of the fluid velocity the section sees as the hull moves
+  along its axis, a_enc = du/dt + U (x_b . grad) u (Newman eq. 7.142, the slender-body
+  operator d/dt - U d/dx acting on the relative motion, U the hull's axial speed relative to
+  the water).  For a linear component the only spatial dependence is the phase, so
+  a_enc = a_loc omega_e,i / omega_i with the encounter frequency omega_e,i = omega_i - k_i U
+  (x_b . e_i), the same for every strip (x_b . e_i is the horizontal projection of the axis on
+  e_i).  Only the axial speed enters: the section's cross-flow motion (sway, heave, the
+  strips' velocities from the rates) belongs to the cross-flow plane, where the rate of
+  change is the water's own (second order, below).  The section's own acceleration through
+  still water is not here: its added-mass force is in the manoeuvring coefficients (T of
+  eq. (6)).
 * At zero speed and for waves long against the hull, rho V_j + m_j summed over the strips
   is G.I. Taylor's (1928) force on a body in an accelerating stream, (rho V + A) du/dt with
   A = C_a rho V, today's beam load rho V (1 + C_a) omega^2 a F_h (Morison's inertia term).
@@ -94,29 +96,25 @@ on).  Two terms complete the accelerations to second order, both at the CG:
   of Bernoulli's pressure, -rho grad(|u|^2 / 2) integrated over the volume (Newman 1977,
   sec. 4.7 and 6.18 for the second-order pressure; Faltinsen 1990, sec. 5.2, mean drift
   forces); force rho V (u . grad) u, acting on the axis like the linear Froude-Krylov force;
-* diffraction: the rate of change of the velocity the section sees also has the section's
-  vertical velocity across the depth gradient, w_s du/dz (the horizontal part is the
-  encounter frequency above); force diag(k1 rho V, A_h, A_v) R^T w_s du/dz at the CG (the
-  added masses in the body frame here, while the linear term splits C_a by world direction:
-  the same for a level hull).
+* diffraction: in the cross-flow plane the added mass takes the water's own material
+  derivative, the convective part (u_c . grad) u with u_c = u - (u . x_b) x_b the water's
+  cross-flow velocity (G.I. Taylor 1928 for a body in a non-uniform stream, Auton, Hunt &
+  Prud'homme 1988: F = rho V Du/Dt + A (Du/Dt - dV/dt)); the axial part of the convection is
+  the hull's own axial speed, the encounter frequency above (slender-body theory).  Force
+  diag(k1 rho V, A_h, A_v) R^T (u_c . grad) u at the CG (the added masses in the body frame
+  here, while the linear term splits C_a by world direction: the same for a level hull).
 
 The velocity gradient of component i is symmetric and trace-free (irrotational,
 incompressible): with s along e_i, du_e/ds = -dw/dz = k a omega F_h sin(theta) and
 du_e/dz = dw/ds = -k a omega F_v cos(theta).  A hull carried with the water then feels, point
 by point, its masses times the water particle's acceleration, the derivative of the
 particle's velocity: the mean over a time T is (mass) (u(T) - u(0)) / T, which goes to zero
-(tests/test_strip_theory.py checks the identity along a particle path).  The moments of the
-second-order forces about the CG other than the Froude-Krylov lever are of higher order in
-k L and are left out.
-
-The diffraction part follows the rate of change of the water velocity along the *section's*
-path (Newman's operator, the encounter frequency), as the linear term does.  For a small body
-the literature (G.I. Taylor 1928, Auton, Hunt & Prud'homme 1988) takes the water's own
-material derivative, (rho V + A) Du/Dt - A dV/dt, instead; the two agree for a hull that
-moves with the water and differ for one held still in the cross-flow plane: there the mean
-suction would be (rho V + A_v) <(u . grad) u>, 1.85 times rho V <(u . grad) u> (578 N instead
-of 312 N at 5 m in a 4 m sea).  Which holds for a slender hull at forward speed (Rainey 1989
-has further terms) is open here; the depth hold's integral action takes out either mean.
+(tests/test_strip_theory.py checks the identity along a particle path).  A hull held still
+in the cross-flow plane feels the mean (rho V + A_v) <(u . grad) u> upwards in a beam sea,
+Taylor's force on a body in a non-uniform stream: the suction near the surface.  The moments
+of the second-order forces about the CG other than the Froude-Krylov lever are of higher
+order in k L and are left out.  (Rainey 1989 gives further slender-body terms at second
+order; they are not here.)
 
 Orbital velocity (the last three values of :func:`wave_loads`, :func:`orbital_velocity`): the
 Airy velocity of the water at the CG, body FRD, with the same phases and depth functions; the
@@ -135,9 +133,9 @@ Cost: per component three (cos, sin) pairs (the CG, the first strip, the step) a
 exponentials (the CG's depth function, the first strip's offset from it, the step; e^{-2 k h}
 is in the block),
 then the strips by angle-addition and geometric recurrences (equally spaced strips: the phase
-steps by a constant angle, e^{-k z} by a constant factor).  The strip's encounter frequency is
-linear in xi_j, so the loop only sums the accelerations times the strip masses and their first
-and second moments along the hull (precomputed in the block): 14 multiplications per strip and
+steps by a constant angle, e^{-k z} by a constant factor).  The encounter frequency is the
+same for every strip, so the loop only sums the accelerations times the strip masses and their
+first moments along the hull (precomputed in the block): 12 multiplications per strip and
 component.
 """
 
@@ -165,8 +163,8 @@ from .wave_kinematics import wave_number
  ) = range(12)
 HEADER = RAMP_S + 1
 #: per strip (NS rows): rho V_j (kg), rho V_j xi_j (kg m), m_j = C_a rho V_j (kg), m_j xi_j (kg m),
-#: m_j xi_j^2 (kg m^2), xi_j the strip's midpoint (m)
-STRIP_COLUMNS = 5
+#: xi_j the strip's midpoint (m)
+STRIP_COLUMNS = 4
 #: per component (NC rows): a omega (m/s), omega (rad/s), k (rad/m), eps (rad), 1 / (1 - exp(-2 k h)),
 #: cos chi_i, sin chi_i (its propagation direction, NED), exp(-2 k h)
 WAVE_COLUMNS = 8
@@ -265,7 +263,7 @@ def strip_parameters(spheroid: Spheroid, amplitudes_m, frequencies_rad_s, phases
     out[RAMP_S] = check_range("wave.ramp_s", ramp_s, 0.0, 1e4)
     fk = rho_kg_m3 * volume
     am = added_mass_coefficient * fk
-    out[HEADER:HEADER + STRIP_COLUMNS * ns] = np.column_stack([fk, fk * mid, am, am * mid, am * mid * mid]).ravel()
+    out[HEADER:HEADER + STRIP_COLUMNS * ns] = np.column_stack([fk, fk * mid, am, am * mid]).ravel()
     out[HEADER + STRIP_COLUMNS * ns:] = np.column_stack(
         [a * w, w, k, eps, -1.0 / np.expm1(-2.0 * k * h), np.cos(chi), np.sin(chi), np.exp(-2.0 * k * h)]).ravel()
     return out
@@ -300,12 +298,11 @@ def wave_loads(sb, o: int, t: float, dn: float, de: float, R, depth: float,
     depth : float
         Depth of the CG below the still surface (m).
     vn, ve, vd : float
-        Velocity of the CG relative to the water (m/s, NED): (vn, ve) set the strips'
-        encounter frequencies, vd (down) the second-order term of the section moving across
-        the depth gradient.
+        Velocity of the CG relative to the water (m/s, NED): its axial part (along x_b) sets
+        the encounter frequencies.
     p, q, r : float
-        Body angular rates (rad/s, FRD): the strips' own velocities (omega x r_j) . e enter
-        their encounter frequencies.
+        Body angular rates (rad/s, FRD): the axis point's axial speed is the CG's plus
+        q z_axis.
 
     Returns
     -------
@@ -318,16 +315,9 @@ def wave_loads(sb, o: int, t: float, dn: float, de: float, R, depth: float,
     cav = sb[o + CA_RATIO]
     ramp = ramp_factor(t, sb[o + RAMP_S])
     r0, r1, r2, r3, r4, r5, r6, r7, r8 = R[0], R[1], R[2], R[3], R[4], R[5], R[6], R[7], R[8]
-    # world angular velocity (NED); the horizontal velocity of a strip point is
-    # V + omega x R (0, 0, zc) + xi_j omega x R (1, 0, 0): the axis point's (pn, pe) and the
-    # step per metre along the axis (dpn, dpe)
-    wn = r0 * p + r1 * q + r2 * r
-    we = r3 * p + r4 * q + r5 * r
-    wd = r6 * p + r7 * q + r8 * r
-    pn = vn + zc * (we * r8 - wd * r5)
-    pe = ve + zc * (wd * r2 - wn * r8)
-    dpn = we * r6 - wd * r3
-    dpe = wd * r0 - wn * r6
+    # the hull's axial speed relative to the water at its axis: the CG's plus (omega x
+    # (0, 0, zc)) . x_b = q zc, the same for every strip
+    u_axial = r0 * vn + r3 * ve + r6 * vd + q * zc
     # depths along the axis: z_j = z_first + j dz; the CG's depth clipped like the strips'
     z_first = depth + r6 * x0 + r8 * zc
     dz = r6 * dx
@@ -377,8 +367,7 @@ def wave_loads(sb, o: int, t: float, dn: float, de: float, R, depth: float,
         c, sn = math.cos(th), math.sin(th)
         dth = -k * dx * cx
         cd, sd = math.cos(dth), math.sin(dth)
-        wep = w - k * (pn * ex + pe * ey)          # encounter frequency at the axis point xi = 0
-        kdp = k * (dpn * ex + dpe * ey)
+        wep = w - k * u_axial * cx                 # encounter frequency, every strip
         # e^{-k z} and e^{-k (2 h - z)} at the first strip and their steps: F_h and F_v are
         # cinv (ep + em) and cinv (ep - em)
         if inside:
@@ -391,13 +380,12 @@ def wave_loads(sb, o: int, t: float, dn: float, de: float, R, depth: float,
                 em = e2h / ep if ep > 0.0 else 0.0
             qe = math.exp(-k * dz)
             qi = 1.0 / qe
-        # strip sums of the accelerations times the masses and their first moments (the
-        # encounter frequency wep - kdp xi_j is linear in xi_j, so the loads are these sums)
-        g1 = g2 = g3 = g4 = g5 = 0.0
-        v1s = v2s = v3s = v4s = v5s = 0.0
+        # strip sums of the accelerations times the masses and their first moments
+        g1 = g2 = g3 = g4 = 0.0
+        v1s = v2s = v3s = v4s = 0.0
         for j in range(ns):
             row = hs + STRIP_COLUMNS * j
-            fk, fkx, am, amx, amxx = sb[row], sb[row + 1], sb[row + 2], sb[row + 3], sb[row + 4]
+            fk, fkx, am, amx = sb[row], sb[row + 1], sb[row + 2], sb[row + 3]
             if not inside:
                 zj = z_first + j * dz
                 zj = 0.0 if zj < 0.0 else (h if zj > h else zj)
@@ -409,26 +397,24 @@ def wave_loads(sb, o: int, t: float, dn: float, de: float, R, depth: float,
             g2 += g * am
             g3 += g * amx
             g4 += g * fkx
-            g5 += g * amxx
             v1s += hv * fk
             v2s += hv * am
             v3s += hv * amx
             v4s += hv * fkx
-            v5s += hv * amxx
             # next strip: angle addition and geometric steps of the depth functions
             c, sn = c * cd - sn * sd, sn * cd + c * sd
             if inside:
                 ep *= qe
                 em *= qi
-        # transverse: rho V_j omega + m_j omega_e,ij (the vertical part with C_a,v / C_a);
-        # axial: rho V_j (omega + k1 omega_e,ij)
-        h0 = -(w * g1 + wep * g2 - kdp * g3)
-        h1 = -(w * g4 + wep * g3 - kdp * g5)
-        v0 += w * v1s + cav * (wep * v2s - kdp * v3s)
-        v1 += w * v4s + cav * (wep * v3s - kdp * v5s)
+        # transverse: rho V_j omega + m_j omega_e,i (the vertical part with C_a,v / C_a);
+        # axial: rho V_j (omega + k1 omega_e,i)
+        h0 = -(w * g1 + wep * g2)
+        h1 = -(w * g4 + wep * g3)
+        v0 += w * v1s + cav * wep * v2s
+        v1 += w * v4s + cav * wep * v3s
         wk1 = w + k1 * wep
-        ah = -(wk1 * g1 - k1 * kdp * g4)
-        av += wk1 * v1s - k1 * kdp * v4s
+        ah = -wk1 * g1
+        av += wk1 * v1s
         vf += w * v1s
         h0n += ex * h0
         h0e += ey * h0
@@ -451,11 +437,15 @@ def wave_loads(sb, o: int, t: float, dn: float, de: float, R, depth: float,
     K = -zc * fky
     if sb[o + SECOND_ORDER] != 0.0:
         # convective acceleration (u . grad) u of the water (Froude-Krylov: the quadratic
-        # pressure) and the section's vertical velocity across the depth gradient (diffraction)
+        # pressure) and (u_c . grad) u with the water's cross-flow velocity (diffraction)
         cn_ = gnn * un + gne * ue + gnd * ud
         ce_ = gne * un + gee * ue + ged * ud
         cd_ = gnd * un + ged * ue + gdd * ud
-        bn, be, bd = gnd * vd, ged * vd, gdd * vd
+        uax = r0 * un + r3 * ue + r6 * ud
+        ucn, uce, ucd = un - uax * r0, ue - uax * r3, ud - uax * r6
+        bn = gnn * ucn + gne * uce + gnd * ucd
+        be = gne * ucn + gee * uce + ged * ucd
+        bd = gnd * ucn + ged * uce + gdd * ucd
         rv, ma = sb[o + RHO_V], sb[o + ADDED_H]
         fx2 = rv * (r0 * cn_ + r3 * ce_ + r6 * cd_)
         fy2 = rv * (r1 * cn_ + r4 * ce_ + r7 * cd_)

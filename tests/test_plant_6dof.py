@@ -185,8 +185,8 @@ def test_mujoco_6dof_matches_reference_strip_sea():
     20 strips, axis BG above the CG, second order and the 30 s ramp on; hydrodynamic forces on
     the velocity relative to the orbital velocity in both; the depth hold's integrator a kernel
     state in the plant, a 13th state in the reference), zigzag, 100 s; roll, pitch and heave
-    moved (measured: psi 2.1e-7 rad, roll 2.7e-8 rad, pitch 1.6e-8 rad, u 2.2e-7 m/s, z 5.9e-7 m,
-    y 7.7e-6 m)."""
+    moved (measured: psi 2.0e-7 rad, roll 2.4e-8 rad, pitch 1.4e-8 rad, u 2.0e-7 m/s, z 5.3e-7 m,
+    y 6.9e-6 m)."""
     cfg = six_cfg(wave=strip_wave())
     log, ref, err_eta, err_nu, S = compare_with_reference(cfg, zigzag(10 * DEG, -1.0), strip=True)
     print("strip sea: max errors eta", err_eta, "nu", err_nu)
@@ -256,10 +256,11 @@ def test_beam_sea_4m_roll_pitch_heave_in_the_log(tmp_path):
     """H1/3 = 4 m, long-crested waves 90 deg to the heading, 30 components, strip load, dof 6,
     600 s with the PID controller: roll, pitch and heave in log.csv, non-zero and bounded; roll's
     zero up-crossing period within 25 % of the damped natural period; the mean depth stays at
-    the depth hold's (measured: significant amplitudes roll 0.152 rad, pitch 0.054 rad, heave
-    1.74 m, mean depth 5.04 m from 5 m; up-crossing period 6.85 s against 6.38 s; the roll
-    spectrum peaks at the excitation's 0.69 rad/s; before the second-order load and the depth
-    hold's integral action the mean depth was 8.38 m)."""
+    the depth hold's (measured: significant amplitudes roll 0.152 rad, pitch 0.053 rad, heave
+    1.70 m, mean depth 5.04 m from 5 m; up-crossing period 6.76 s against 6.38 s; the roll
+    spectrum peaks at 0.84 rad/s, between the excitation's 0.69 and the natural 0.98 rad/s;
+    before the second-order load and the depth hold's integral action the mean depth was
+    8.38 m)."""
     from scipy.signal import welch
     from odrc.runner import run_scenario
     from odrc.scenario import load_scenario
@@ -425,7 +426,7 @@ def test_hull_at_rest_follows_a_long_beam_wave_and_heels_to_the_apparent_gravity
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="open: the 6-DOF hull grazes the seabed in `shallow` (0.4 m under the keel, "
-                   "pitch up to 0.11 rad; measured minimum keel clearance -2.7e-5 m in 300 s); docs/six-dof.md, "
+                   "pitch up to 0.11 rad; measured minimum keel clearance -1.6e-4 m in 300 s); docs/six-dof.md, "
                    "Known limits")
 def test_shallow_never_touches_the_seabed(tmp_path):
     """`shallow` (seabed 5 m, start 4 m, 2 m sea, strip load, dof 6), 300 s with ODRC: the lowest

@@ -230,14 +230,17 @@ def test_beam_sea_over_a_symmetric_hull_gives_no_yaw_moment():
 
 
 def test_encounter_frequency_scales_the_diffraction_part():
-    """At speed P along e, the added-mass part sees omega_e = omega - k P: Y = rho V a omega F_h
-    (omega + omega_e) in a beam sea whose P is set (the hull moving along e)."""
-    w, h, P = 0.8, 20.0, 1.5
+    """A one-strip hull moving along its axis at U in an oblique sea (chi = 50 deg): the
+    added-mass part sees omega_e = omega - k U cos(chi), Y = sin(chi) rho V a omega F_h
+    (omega + omega_e); a sway velocity (cross-flow) leaves the linear load as at rest."""
+    w, h, U, chi = 0.8, 20.0, 1.5, math.radians(50.0)
     k = float(wk.wave_number(w, h))
     fh, _ = wk.depth_factors(k, 5.0, h)
-    block = strip_parameters(HULL, [1.0], [w], [0.0], math.pi / 2, h)
-    y = loads(block, t=-0.5 * math.pi / w, vel=(0.0, P, 0.0))[1]
-    assert y == pytest.approx(RHO * V * w * fh * (w + (w - k * P)), rel=1e-12)
+    block = strip_parameters(HULL, [1.0], [w], [0.0], chi, h, n_strips=1)
+    t = -0.5 * math.pi / w                               # sin(theta) = -1
+    y = loads(block, t=t, vel=(U, 0.0, 0.0))[1]
+    assert y == pytest.approx(math.sin(chi) * RHO * V * w * fh * (w + (w - k * U * math.cos(chi))), rel=1e-12)
+    assert np.array_equal(loads(block, t=t, vel=(0.0, 0.7, 0.2)), loads(block, t=t))
 
 
 def test_shallow_scenario_particle_velocity_factor():
@@ -348,9 +351,10 @@ def _velocity_field(comps, h, t, north, east, z):
 @pytest.mark.parametrize("pose", [(0.0, 0.0, 0.0), (0.6, 0.2, -0.3)])
 def test_second_order_force_is_the_convective_acceleration_of_the_potential(pose):
     """Two components from different directions, a one-strip hull: switching the second-order
-    term on adds rho V R^T (u . grad) u (Froude-Krylov) at rest, and with a vertical velocity
-    w_s of the hull also diag(k1 rho V, C_a rho V, C_a rho V) R^T w_s du/dz (diffraction), both
-    from the potentials' velocity field differentiated numerically (rel 1e-5)."""
+    term on adds rho V R^T (u . grad) u (Froude-Krylov) plus diag(k1, C_a, C_a) rho V R^T
+    (u_c . grad) u with u_c the water's cross-flow velocity (diffraction), from the potentials'
+    velocity field differentiated numerically (rel 1e-5); the hull's own velocity does not
+    change the second-order part."""
     comps = ((0.7, 0.8, 0.3, 1.1), (0.5, 1.2, 2.0, -0.4))
     h, depth, t, dn, de = 12.0, 4.0, 2.1, 3.0, -2.0
     block = strip_parameters(HULL, [c[0] for c in comps], [c[1] for c in comps], [c[2] for c in comps],
@@ -365,14 +369,15 @@ def test_second_order_force_is_the_convective_acceleration_of_the_potential(pose
     lin = loads(block, t=t, dn=dn, de=de, psi=pose[0], theta=pose[1], phi=pose[2], depth=depth)
     second = loads(block, t=t, dn=dn, de=de, psi=pose[0], theta=pose[1], phi=pose[2], depth=depth,
                    second_order=True)
-    want = RHO * V * Rt @ (grad @ u)
-    np.testing.assert_allclose((second - lin)[:3], want, rtol=1e-5, atol=1e-6 * np.abs(want).max())
-    ws = 0.4
-    moving = [loads(block, t=t, dn=dn, de=de, depth=depth, vel=(0.0, 0.0, ws), second_order=so)
-              for so in (False, True)]
+    xb = np.array(rotation_ned(*pose)).reshape(3, 3)[:, 0]
+    uc = u - (u @ xb) * xb
     k1 = lamb_coefficients(HULL).k1
-    want = RHO * V * (grad @ u + np.array([k1, 1.0, 1.0]) * ws * grad[:, 2])
-    np.testing.assert_allclose((moving[1] - moving[0])[:3], want, rtol=1e-5, atol=1e-6 * np.abs(want).max())
+    want = RHO * V * (Rt @ (grad @ u) + np.array([k1, 1.0, 1.0]) * (Rt @ (grad @ uc)))
+    np.testing.assert_allclose((second - lin)[:3], want, rtol=1e-5, atol=1e-6 * np.abs(want).max())
+    vel = (1.2, -0.3, 0.4)
+    moving = [loads(block, t=t, dn=dn, de=de, psi=pose[0], theta=pose[1], phi=pose[2], depth=depth, vel=vel,
+                    second_order=so) for so in (False, True)]
+    np.testing.assert_allclose(moving[1] - moving[0], second - lin, rtol=1e-12, atol=1e-9)
 
 
 def test_ramp_brings_the_sea_in_over_its_time():

@@ -198,6 +198,19 @@ def test_figures(local_rows, tmp_path):
     assert "odrc-lqr" in table and len(table.splitlines()) == 4
 
 
+def test_controller_columns_follow_the_given_order_not_the_finishing_order():
+    """Rows arrive as runs finish; the table's and the heat maps' controller order is the one
+    asked for (``--controllers``), the others after it in order of appearance."""
+    from odrc.sweep.plots import axes_of, summary_by_hs
+
+    rows = [{"controller": c, "hs_m": 1.0, "wave_dir_deg": 0.0, "current_m_s": 0.0, "current_dir_deg": 0.0,
+             "seed": 0, "rms_psi_e": 0.01, "rms_rudder": 0.02, "status": "completed"} for c in ("pid", "lqr", "odrc")]
+    assert axes_of(rows)[2] == ["pid", "lqr", "odrc"]
+    assert axes_of(rows, ("odrc", "lqr"))[2] == ["odrc", "lqr", "pid"]
+    head = summary_by_hs(rows, "odrc", "lqr", controllers=("odrc", "lqr", "pid")).splitlines()[1].split()
+    assert [w for w in head if w in ("odrc", "lqr", "pid")] == ["odrc", "lqr", "pid"]
+
+
 def test_paired_difference_is_per_point():
     from odrc.sweep.plots import paired_differences
 

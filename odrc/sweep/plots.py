@@ -47,11 +47,14 @@ def completed(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     return [r for r in rows if r.get("status") == "completed"]
 
 
-def axes_of(rows: Sequence[dict[str, Any]]) -> tuple[list[float], list[float], list[str]]:
-    """Sorted H1/3 values, wave directions and controllers (in order of appearance)."""
+def axes_of(rows: Sequence[dict[str, Any]], order: Sequence[str] = ()) -> tuple[list[float], list[float], list[str]]:
+    """Sorted H1/3 values, wave directions and controllers: those named in ``order`` first, in
+    that order (a sweep's ``--controllers``), then the rest in order of appearance (rows are
+    written as runs finish, so that order alone varies from run to run)."""
     hs = sorted({r["hs_m"] for r in rows})
     wd = sorted({r["wave_dir_deg"] for r in rows})
-    ctrls = list(dict.fromkeys(r["controller"] for r in rows))
+    seen = list(dict.fromkeys(r["controller"] for r in rows))
+    ctrls = [c for c in dict.fromkeys(order) if c in seen] + [c for c in seen if c not in order]
     return hs, wd, ctrls
 
 
@@ -122,11 +125,13 @@ def _heat(ax, plt, data, hs, wd, cmap, vmin, vmax, annotate, fmt=None):
     return im
 
 
-def heatmaps(rows: Sequence[dict[str, Any]], path: str | Path, title: str = "") -> Path:
-    """Heat maps of :data:`HEAT_METRICS` (rows of panels) per controller (columns)."""
+def heatmaps(rows: Sequence[dict[str, Any]], path: str | Path, title: str = "",
+             controllers: Sequence[str] = ()) -> Path:
+    """Heat maps of :data:`HEAT_METRICS` (rows of panels) per controller (columns, in the order
+    of :func:`axes_of`)."""
     plt = _pyplot()
     rows = completed(rows)
-    hs, wd, ctrls = axes_of(rows)
+    hs, wd, ctrls = axes_of(rows, controllers)
     fig, axes = plt.subplots(len(HEAT_METRICS), len(ctrls), figsize=(4.0 * len(ctrls) + 1.2, 3.4 * len(HEAT_METRICS)),
                              squeeze=False, layout="constrained")
     for i, (metric, label, scale) in enumerate(HEAT_METRICS):
@@ -183,11 +188,12 @@ def difference_plot(rows: Sequence[dict[str, Any]], a: str, b: str, path: str | 
     return path
 
 
-def summary_by_hs(rows: Sequence[dict[str, Any]], a: str | None = None, b: str | None = None) -> str:
-    """A text table per H1/3: mean rms heading error and rudder per controller (deg), and the
-    paired difference a - b with its spread across seeds."""
+def summary_by_hs(rows: Sequence[dict[str, Any]], a: str | None = None, b: str | None = None,
+                  controllers: Sequence[str] = ()) -> str:
+    """A text table per H1/3: mean rms heading error and rudder per controller (deg; columns in
+    the order of :func:`axes_of`), and the paired difference a - b with its spread across seeds."""
     rows = completed(rows)
-    hs, _, ctrls = axes_of(rows)
+    hs, _, ctrls = axes_of(rows, controllers)
     deg = 180 / math.pi
     head = f"{'H1/3 m':>6}" + "".join(f" {c + ' e/rud':>16}" for c in ctrls)
     pair = a in ctrls and b in ctrls and a != b
@@ -213,14 +219,16 @@ def summary_by_hs(rows: Sequence[dict[str, Any]], a: str | None = None, b: str |
 
 
 def sweep_figures(rows: Sequence[dict[str, Any]], out_dir: str | Path, stem: str = "sweep",
-                  pair: tuple[str, str] | None = ("odrc", "lqr"), title: str = "") -> list[Path]:
-    """Write the heat maps and, when both controllers of ``pair`` are in the rows, the difference."""
+                  pair: tuple[str, str] | None = ("odrc", "lqr"), title: str = "",
+                  controllers: Sequence[str] = ()) -> list[Path]:
+    """Write the heat maps (controllers in the order of :func:`axes_of`) and, when both
+    controllers of ``pair`` are in the rows, the difference."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     rows = completed(rows)
     if not rows:
         return []
-    paths = [heatmaps(rows, out_dir / f"{stem}_heatmaps.png", title)]
+    paths = [heatmaps(rows, out_dir / f"{stem}_heatmaps.png", title, controllers)]
     ctrls = {r["controller"] for r in rows}
     if pair and pair[0] in ctrls and pair[1] in ctrls:
         paths.append(difference_plot(rows, pair[0], pair[1], out_dir / f"{stem}_{pair[0]}-minus-{pair[1]}.png", title))

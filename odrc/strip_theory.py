@@ -302,7 +302,8 @@ def wave_loads(sb, o: int, t: float, dn: float, de: float, R, depth: float,
         the encounter frequencies.
     p, q, r : float
         Body angular rates (rad/s, FRD): the axis point's axial speed is the CG's plus
-        q z_axis.
+        q z_axis; p and r do not enter (the strips' cross-flow velocities are not in the
+        encounter frequency, module docstring), the full rates are kept for the callers.
 
     Returns
     -------

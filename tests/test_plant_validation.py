@@ -116,6 +116,17 @@ def test_strip_load_follow_encounter_and_varying_current():
     assert np.max(np.abs(ref.d)) > 1e3      # the strip load acted (N)
 
 
+def test_reference_refuses_a_strip_sea_with_an_explicit_current():
+    """The strip load's phases need the position relative to the water, which the reference
+    has only with the config's own current: an explicit current_of_t is refused in one line."""
+    from odrc.plant.reference_integrator import reference_trajectory
+    cfg = PlantConfig(MODELS["coefficients"],
+                      wave=WaveConfig(PAPER_FREQS, (0.0, 0.0), (0.3, 1.2), encounter="follow",
+                                      amplitudes_m=(1.0, 0.6), load="strip"))
+    with pytest.raises(ValueError, match="^reference_trajectory: load 'strip' takes the config's own current"):
+        reference_trajectory(cfg, np.linspace(0.0, 1.0, 3), lambda t: 0.0, current_of_t=lambda t: (0.1, 0.0))
+
+
 def test_printed_squares_small_step():
     """The printed reading (squares) with a -5 deg step, which stays bounded (+0.5 deg escapes)."""
     cfg = PlantConfig(printed_model("squares"))

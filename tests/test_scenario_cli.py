@@ -38,6 +38,7 @@ def test_paper_scenario_is_shipped_and_states_its_reading():
     ({"weights": {"R": "5"}}, r"weights.R = '5': expected a number in \(0, 1e\+06\]"),
     ({"wave": {"seed": True}}, r"wave.seed = True: expected an integer in \[0, 2.14748e\+09\]"),
     ({"reference": {"steps": [[0, "north"]]}}, r"reference.steps\[0\]\[1\] = 'north': expected a number in \[-360, 360\]"),
+    ({"wave": {"ramp_s": -1.0}}, r"wave.ramp_s = -1.0: expected a number in \[0, 10000\]"),
 ])
 def test_bad_scenarios_are_refused_with_one_line(raw, message):
     with pytest.raises(ConfigError, match=message) as info:
@@ -96,6 +97,13 @@ def test_cli_bad_input_is_one_line_and_exit_2(tmp_path):
     broken.write_text("[wave\n")
     out = run_cli("design", "--scenario", str(broken))
     assert out.returncode == 2 and "not valid TOML" in out.stderr
+    # a ramp-in on the paper's d(t) (only a strip sea has one): refused before the run, no folder
+    ramp = tmp_path / "ramp.toml"
+    ramp.write_text("[wave]\nramp_s = 5.0\n")
+    out = run_cli("run", "--scenario", str(ramp), "--duration", "1", "--out", str(tmp_path / "run"))
+    assert out.returncode == 2 and out.stderr.strip().count("\n") == 0
+    assert 'wave.ramp_s = 5.0: only load "strip" has a ramp' in out.stderr
+    assert not (tmp_path / "run").exists()
 
 
 def test_overrides_keep_a_heading_schedule():

@@ -392,3 +392,11 @@ def test_depth_hold_integral_scalar_form_equals_matrix_form_with_saturation():
     eta, nu = np.array([0, 0, 5.0, 0, 0, 0]), np.array([2.0, 0, 0, 0, 0, 0])
     assert body_accelerations(prm, eta, nu, 0.0, depth_integral_m_s=lim)[4] != body_accelerations(prm, eta, nu, 0.0)[4]
 
+
+def test_depth_integral_gain_is_checked():
+    from odrc.six_dof import six_dof_params
+    with pytest.raises(ConfigError, match=r"^depth_integral_gain = 2.0: expected a number in \[0, 1\]$"):
+        six_dof_params(depth_hold_m=5.0, depth_integral_gain=2.0)
+    assert six_dof_params(depth_hold_m=5.0, depth_integral_gain=0.0).depth_integral_gain == 0.0
+    assert six_dof_params(depth_hold_m=5.0).depth_integral_gain == pytest.approx(2.0 / (4 * 15.0**2))
+

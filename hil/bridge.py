@@ -24,7 +24,8 @@ Lockstep modes (an *answer* to step k is a valid HIL_ACTUATOR_CONTROLS whose
 * ``strict``: wait for the answer, at most ``strict_timeout_s`` (wall) per step; on timeout
   hold the last command and count ``lockstep_timeouts``.  For peers that answer every
   HIL_SENSOR (our autopilot; PX4 multicopter/UUV allocation runs at the gyro rate).
-* ``bounded``: wait at most ``min(bounded_wait_s, max(0.5 ms, 5 x the mean answer latency))``,
+* ``bounded``: wait at most ``min(bounded_wait_s, max(bounded_wait_min_s, 5 x the mean answer
+  latency))`` (``bounded_wait_min_s`` = 0.5 ms by default),
   then hold the last command.  For PX4's Rover-Ackermann, whose controller runs at 100 Hz and
   so answers only about every 2.5th 250 Hz step.  Once a few answers have come, a step earlier
   than the answer period (the shortest usual interval between answers, ``answer_period_us``)
@@ -89,6 +90,9 @@ class BridgeConfig:
     lockstep : "strict" | "bounded" | "off" (module docstring).
     strict_timeout_s : bound of one strict wait.
     bounded_wait_s : upper bound of one bounded wait (10 ms, Gazebo-classic HEAD's value).
+    bounded_wait_min_s : lower bound of the adaptive bounded wait (5 x the mean answer latency),
+        (0, 3600] s, 0.5 ms by default (``bounded_wait_s`` caps it).  A peer that can stall for longer than this
+        (a thread in the bridge's own process) needs a larger one, or the stall costs answers.
     first_actuator_wait_s : bound of the wait for a client's first actuator message per step.
     failsafe_timeout_s : simulated time without a valid command before the failsafe.
     failsafe : "neutral" (rudder 0) or "hold" (keep the last valid rudder).
@@ -119,6 +123,7 @@ class BridgeConfig:
     lockstep: str = "bounded"
     strict_timeout_s: float = 1.0
     bounded_wait_s: float = 0.010
+    bounded_wait_min_s: float = 0.0005
     first_actuator_wait_s: float = 0.0
     failsafe_timeout_s: float = 0.2
     failsafe: str = "neutral"
@@ -153,6 +158,7 @@ class BridgeConfig:
         for k in ("strict_timeout_s", "bounded_wait_s", "failsafe_timeout_s"):
             check_range(k, getattr(self, k), 0.0, 3600.0, low_open=True)
         check_range("first_actuator_wait_s", self.first_actuator_wait_s, 0.0, 3600.0)
+        check_range("bounded_wait_min_s", self.bounded_wait_min_s, 0.0, 3600.0, low_open=True)
         check_range("answer_gap_s", self.answer_gap_s, 0.0, 3600.0, low_open=True)
         if self.baro not in ("height", "water"):
             raise ConfigError(f"baro = {self.baro!r}: expected height or water")
@@ -510,8 +516,8 @@ class HilBridge:
             if cfg.lockstep == "strict":
                 bound = cfg.strict_timeout_s
             else:
-                bound = (min(cfg.bounded_wait_s, max(5e-4, 5.0 * self._latency)) if self._latency
-                         else cfg.bounded_wait_s)
+                bound = (min(cfg.bounded_wait_s, max(cfg.bounded_wait_min_s, 5.0 * self._latency))
+                         if self._latency else cfg.bounded_wait_s)
             deadline = start + bound
             while self.link is not None:
                 if self._receive(max(0.0, deadline - time.monotonic()), t_sim, t_usec):

@@ -28,12 +28,12 @@ def px4_run(tmp_path_factory):
     deadline = time.monotonic() + 10.0
     while px4.log.connect_attempts < 2 and time.monotonic() < deadline:
         time.sleep(0.001)          # let it be refused at least once, however busy the machine
-    # bounded lockstep as with real PX4, but with a wait bound far above PX4's 10 ms: the fake
-    # PX4 is a thread of this process, and on a loaded machine a 10 ms bound let one answer
-    # slip past (answer_gaps = 1, seen once in the full suite); the protocol checked here is
-    # the same either way
+    # bounded lockstep as with real PX4, but the adaptive wait (5 x the answer latency, 0.5 ms
+    # at least by default) never below 50 ms: the fake PX4 is a thread of this process, and a
+    # stall of a few ms let the bridge run past its answers (answer_gaps = 1, seen twice in
+    # full-suite runs); the protocol checked here is the same either way
     cfg = BridgeConfig(port=port, lockstep="bounded", speed_factor=math.inf, connect_timeout_s=30.0,
-                       bounded_wait_s=0.5)
+                       bounded_wait_s=0.5, bounded_wait_min_s=0.05)
     bridge = BridgeThread(sc, cfg, duration_s=40.0, out_dir=out, plots=True, listener=sock)
     bridge.start()
     result = bridge.finish()

@@ -371,3 +371,11 @@ def test_scenario_round_trips_through_json(tmp_path):
         sc = load_scenario(name)
         back = load_any_scenario(str(write_scenario_json(sc, tmp_path / f"{name}.json")))
         assert back.sections == sc.sections and back.name == sc.name
+
+
+def test_bounded_wait_floor_is_checked():
+    from hil.bridge import BridgeConfig
+    with pytest.raises(ConfigError, match=r"^bounded_wait_min_s = 0.0: expected a number in \(0, 3600\]$"):
+        BridgeConfig(bounded_wait_min_s=0.0)
+    # a floor above the bound is capped by it (a --bound-ms below 0.5 ms keeps working)
+    assert BridgeConfig(bounded_wait_s=1e-4).bounded_wait_min_s == 5e-4

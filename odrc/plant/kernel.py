@@ -298,12 +298,13 @@ def wave_disturbance(t: float, dn: float, de: float, waves) -> float:
     return dd
 
 
-def depth_integral(pa, st, stage: int, depth: float) -> float:
+def depth_integral(pa, six, st, stage: int, depth: float) -> float:
     """dof 6: the depth hold's integrator I (m s) at this evaluation, the kernel's own
     integrated state: I(t_k) + h sum_j a_i,j f_j at stage i (the integrator's own tableau, as
     MuJoCo integrates the hull), and its rate f_i at this stage's depth
-    (:func:`odrc.six_dof.scalar_depth_integral_rate`) recorded as the stage's; outside a step
-    (stage -1) I(t_k), unchanged.  :func:`end_evaluation` advances I with the weights b."""
+    (:func:`odrc.six_dof.scalar_depth_integral_rate` of the 6-DOF scalars ``six``) recorded as
+    the stage's; outside a step (stage -1) I(t_k), unchanged.  :func:`end_evaluation` advances
+    I with the weights b."""
     zi = st[ZI]
     if stage > 0:
         acc = 0.0
@@ -311,8 +312,7 @@ def depth_integral(pa, st, stage: int, depth: float) -> float:
             acc += pa[STAGE_A + 4 * stage + j] * st[ZF + j]
         zi += pa[H] * acc
     if stage >= 0:
-        o = int(pa[SIX_AT])
-        st[ZF + stage] = scalar_depth_integral_rate(pa[o:o + N_SCALAR], depth, zi)
+        st[ZF + stage] = scalar_depth_integral_rate(six, depth, zi)
     return zi
 
 
@@ -430,11 +430,12 @@ def hull_accelerations(pa, R: Sequence[float], ur: float, vr: float, wr: float, 
             -rdot, 0.0)
 
 
-def six_dof_qacc(pa, R: Sequence[float], ur: float, vr: float, wr: float, p: float, q: float, rr: float,
+def six_dof_qacc(six, R: Sequence[float], ur: float, vr: float, wr: float, p: float, q: float, rr: float,
                  delta: float, depth: float, sn: float, se: float, fx: float, fy: float, fz: float,
                  mk: float, mm: float, mn: float, uo: float = 0.0, vo: float = 0.0, wo: float = 0.0,
                  zint: float = 0.0):
-    """qacc_des (7 values) of the 6-DOF hull (``pa[DOF6] = 1``): nu' of
+    """qacc_des (7 values) of the 6-DOF hull (``pa[DOF6] = 1``; ``six`` = its scalars,
+    ``pa[SIX_AT:SIX_AT + N_SCALAR]``): nu' of
     :func:`odrc.six_dof.scalar_accelerations` (eq. (1) of :mod:`odrc.six_dof`, FRD) for the
     FLU relative velocity (ur, vr, wr) and rates (p, q, rr), rudder delta, CG depth (m, for
     the depth hold) and the external
@@ -444,8 +445,7 @@ def six_dof_qacc(pa, R: Sequence[float], ur: float, vr: float, wr: float, p: flo
     The attitude enters through the third row of R as it is: (sin theta, cos theta sin phi,
     cos theta cos phi) = (R[6], R[7], R[8]).  Gravity and buoyancy are both in (1) (MuJoCo's
     own gravity is cancelled by qfrc_bias)."""
-    o = int(pa[SIX_AT])
-    ud, vd, wd, pd, qd, rd = scalar_accelerations(pa[o:o + N_SCALAR], ur, -vr, -wr, p, -q, -rr, R[6], R[7], R[8],
+    ud, vd, wd, pd, qd, rd = scalar_accelerations(six, ur, -vr, -wr, p, -q, -rr, R[6], R[7], R[8],
                                                   delta, fx, fy, fz, mk, mm, mn, depth, uo, vo, wo, zint)
     ax = ud + q * wr - rr * vr
     ay = -vd + rr * ur - p * wr
@@ -487,10 +487,12 @@ def evaluate(pa, st, waves, R: Sequence[float], vel: Sequence[float], qpos, act,
             fx = fz = mk = mm = 0.0
             fy = fn = dd            # the paper's d: (0, d, 0, 0, 0, d), D = T^-1 [1 1]^T
             uo = vo = wo = 0.0      # no wave kinematics: still water
-        zint = depth_integral(pa, st, stage, -qpos[2])
+        o = int(pa[SIX_AT])
+        six = pa[o:o + N_SCALAR]        # one slice for the integrator and the accelerations
+        zint = depth_integral(pa, six, st, stage, -qpos[2])
         end_evaluation(pa, st, stage, currents)
         st[D] = dd
-        return six_dof_qacc(pa, R, ur, vr, wr, vel[3], vel[4], vel[5], qpos[int(pa[IQ])], -qpos[2], sn, se,
+        return six_dof_qacc(six, R, ur, vr, wr, vel[3], vel[4], vel[5], qpos[int(pa[IQ])], -qpos[2], sn, se,
                             fx, fy, fz, mk, mm, fn, uo, vo, wo, zint)
     if pa[LOAD] != 0.0:
         fx, fy, fz, mk, mm, fn, _, _, _ = strip_load(pa, st, t, dn, de, R, wx, wy, vel, qpos)

@@ -87,7 +87,8 @@ class AutopilotConfig:
         if self.state not in STATES:
             raise ConfigError(f"state = {self.state!r}: expected one of {', '.join(STATES)}")
         if self.controller not in AUTOPILOT_CONTROLLERS:
-            raise ConfigError(f"controller = {self.controller!r}: expected one of {', '.join(AUTOPILOT_CONTROLLERS)}")
+            raise ConfigError(f"controller = {self.controller!r}: expected one of "
+                              f"{AUTOPILOT_CONTROLLERS.accepted_text()}")
         if not is_loopback(self.host) and not self.allow_remote:
             raise ConfigError(f"--connect address {self.host!r} is not a loopback address; pass --allow-remote "
                               "to connect to a simulator on another machine")
@@ -126,7 +127,8 @@ class MavlinkAutopilot:
         self.ctrl_us = int(round(self.control_dt * 1e6))
         self.reference = SteerableReference(setup.reference)
         self.ctrl = make_controller(config.controller, design, dt=self.control_dt, reference=self.reference,
-                                    rudder_limit_rad=self.limit)
+                                    rudder_limit_rad=self.limit, rudder_rate_rad_s=self.rate,
+                                    **sc.controller_options(config.controller))
         self.estimator = HeadingSwayEstimator(config.mag_field, pcfg.speed_m_s, config.gains)
         self.stats = LinkStats()
         self.link: MavlinkLink | None = None

@@ -191,8 +191,9 @@ def add_hil_commands(sub: argparse._SubParsersAction) -> None:
     _common(p)
     p.add_argument("--connect", default=DEFAULT_LISTEN, metavar="tcp:HOST:PORT",
                    help=f"the bridge (default {DEFAULT_LISTEN})")
-    p.add_argument("--controller", choices=AUTOPILOT_NAMES, default=None,
-                   help="controller (default: the scenario's, if one of these, else odrc)")
+    p.add_argument("--controller", choices=AUTOPILOT_NAMES, default=None, metavar="NAME|MODULE:ATTR",
+                   help=f"controller: {', '.join(AUTOPILOT_NAMES)}, or MODULE:ATTR (default: the scenario's, if "
+                        "one of these, else odrc)")
     p.add_argument("--state", choices=STATE_CHOICES, default="truth",
                    help="truth: HIL_STATE_QUATERNION + odrc_truth array; estimated: HIL_SENSOR + HIL_GPS only")
     p.add_argument("--gcs", default=DEFAULT_GCS, metavar="udp:HOST:PORT|none",
@@ -369,7 +370,7 @@ def run_mavlink(scenario, *, state: str = "truth", duration_s: float | None = No
     name = controller or scenario.sections["run"]["controller"]
     if name not in AUTOPILOT_NAMES:
         if controller is not None:
-            raise ConfigError(f"controller = {controller!r}: expected one of {', '.join(AUTOPILOT_NAMES)}")
+            raise ConfigError(f"controller = {controller!r}: expected one of {AUTOPILOT_NAMES.accepted_text()}")
         name = "odrc"
     out = Path(out_dir) if out_dir is not None else default_out_dir(scenario, f"mavlink-{state}")
     out.mkdir(parents=True, exist_ok=True)

@@ -1,4 +1,4 @@
-"""Command line: ``odrc design | approx | run | view | scenarios``.
+"""Command line: ``odrc design | approx | run | view | scenarios | controllers``.
 
 Errors in what the user typed or wrote in a scenario end the program with one line on stderr
 and exit code 2; nothing already written is lost.
@@ -67,6 +67,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_approx_command(sub)
 
+    p = sub.add_parser("controllers", help="list every controller name: shipped, installed plug-ins, pilots",
+                       description="Every name --controller takes, with its kind, where it comes from (shipped, an "
+                                   "installed package's odrc.controllers entry point) and what it is. MODULE:ATTR "
+                                   "names any other Controller class or builder (docs/your-controller.md).")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(handler=_controllers)
+
     p = sub.add_parser("scenarios", help="list the shipped scenarios")
     p.add_argument("--json", action="store_true")
     p.set_defaults(handler=_scenarios)
@@ -105,6 +112,45 @@ def _scenarios(args: argparse.Namespace) -> int:
     return 0
 
 
+def controller_listing() -> list[dict]:
+    """One row per registered controller name: name, kind, origin, package, description.
+
+    An entry point is imported here for its description; one that does not load says why."""
+    from .controllers.registry import REGISTRY
+    from .errors import ConfigError
+
+    rows = []
+    for spec in REGISTRY.values():
+        kind = spec.kind if spec.in_process else "pilot"
+        desc = spec.description
+        if spec.origin == "entry point":
+            from .controllers.factory import loaded_spec
+
+            try:
+                desc = loaded_spec(spec.name).description
+            except ConfigError as exc:
+                desc = f"(does not load: {exc})"
+        rows.append({"name": spec.name, "kind": kind, "origin": spec.origin, "package": spec.package,
+                     "description": desc})
+    return rows
+
+
+def _controllers(args: argparse.Namespace) -> int:
+    from .controllers.registry import REFUSED_PLUGINS
+
+    rows = controller_listing()
+    if args.json:
+        print(json.dumps({"controllers": rows, "refused": list(REFUSED_PLUGINS)}, indent=2))
+        return 0
+    cols = ("name", "kind", "origin", "package")
+    width = {c: max(len(c), *(len(r[c]) for r in rows)) for c in cols}
+    print("  ".join(f"{c:<{width[c]}}" for c in cols) + "  description")
+    for r in rows:
+        print("  ".join(f"{r[c]:<{width[c]}}" for c in cols) + f"  {r['description']}")
+    print("MODULE:ATTR    any Controller class or builder on the import path (docs/your-controller.md)")
+    return 0
+
+
 def _design(args: argparse.Namespace) -> int:
     from .scenario import load_scenario
 
@@ -114,6 +160,10 @@ def _design(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    from .controllers.registry import REFUSED_PLUGINS
+
+    for line in REFUSED_PLUGINS:    # an installed plug-in that took a shipped name, for instance
+        print(f"odrc: warning: {line}", file=sys.stderr)
     args = build_parser().parse_args(argv)
     return report_errors(args.handler, args)
 

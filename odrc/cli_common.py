@@ -30,12 +30,21 @@ def parse_list(option: str, text: str, accepted: Iterable[str] | None = None) ->
     if not items:
         raise ConfigError(f"{option} = {text!r}: expected a comma-separated list of names")
     if accepted is not None:
-        accepted = tuple(accepted)
+        accepted = accepted if isinstance(accepted, tuple) else tuple(accepted)
         for item in items:
-            if item not in accepted:
-                raise ConfigError(f"{option} = {text!r}: {item!r} is not accepted; expected names from "
-                                  f"{', '.join(accepted)}")
+            if item not in accepted:   # a registry Names tuple also takes MODULE:ATTR
+                listed = accepted.accepted_text() if hasattr(accepted, "accepted_text") else ", ".join(accepted)
+                raise ConfigError(f"{option} = {text!r}: {item!r} is not accepted; expected names from {listed}")
     return items
+
+
+def check_controllers(controllers: Iterable[str]) -> None:
+    """Import each in-process controller (a plug-in's module, ``MODULE:ATTR``) before any run
+    starts: one that does not load, or is not a controller, is refused with one line."""
+    from .controllers.factory import loaded_spec
+
+    for name in controllers:
+        loaded_spec(name)
 
 
 def check_duration(option: str, seconds: float | None) -> float | None:

@@ -16,13 +16,13 @@ from typing import Any, TextIO
 
 from threadpoolctl import threadpool_limits
 
-from .errors import ConfigError
+from .errors import ConfigError, OdrcError
 from .run_loop import Cadence, RunResult, RunSetup, run_loop
 from .scenario import Scenario
 from .scenario_objects import build_design, build_plant_config, build_sea, exosystem_state_of, run_seeds
 from .stop import StopRequest
 
-__all__ = ["ControllerSource", "RunResult", "default_out_dir", "heading_reference", "prepare_run", "run_scenario",
+__all__ = ["ControllerError", "ControllerSource", "RunResult", "default_out_dir", "heading_reference", "prepare_run", "run_scenario",
            "summary_table"]
 
 
@@ -62,19 +62,31 @@ def prepare_run(sc: Scenario, *, seed: int | None = None, duration_s: float | No
                     HeadingReference(heading_reference(sc)))
 
 
+class ControllerError(OdrcError, RuntimeError):
+    """An in-process controller raised, or returned a command that is not a finite number:
+    the run ends with status ``error`` and this message, its log and metrics kept."""
+
+
 class ControllerSource:
     """The rudder from an in-process controller (:func:`odrc.controllers.make_controller`).
 
     A :class:`odrc.run_loop.RudderSource`: one command per control period, held for
     ``control_dt / physics_dt`` physics steps, a log row every period; the last row logs the
-    command the plant holds.
+    command the plant holds.  A controller that raises or returns NaN / inf ends the run with
+    status ``error`` (:class:`ControllerError`).
+
+    ``controller`` is anything :func:`odrc.controllers.factory.controller_spec` takes: a name,
+    ``MODULE:ATTR``, a spec, or a Controller class, builder or instance.
     """
 
     extra_columns = ("psi_i_ctrl",)
-    swallowed: tuple[type[BaseException], ...] = ()
+    swallowed: tuple[type[BaseException], ...] = (ControllerError,)
 
-    def __init__(self, name: str, options: dict | None = None) -> None:
-        self.name = name
+    def __init__(self, controller: Any, options: dict | None = None) -> None:
+        from .controllers.factory import controller_spec
+
+        self.spec = controller_spec(controller)
+        self.name = self.spec.name
         self.options = dict(options or {})
         self.ctrl: Any = None
 
@@ -83,16 +95,27 @@ class ControllerSource:
 
         pcfg, dt = setup.plant, setup.control_dt_s
         self.reference = setup.reference
-        self.ctrl = make_controller(self.name, setup.design, dt=dt, reference=setup.reference,
+        self.ctrl = make_controller(self.spec, setup.design, dt=dt, reference=setup.reference,
                                     wave_state=exosystem_state_of(plant, setup.sea),
-                                    rudder_limit_rad=pcfg.rudder_limit_rad, **self.options)
+                                    rudder_limit_rad=pcfg.rudder_limit_rad, rudder_rate_rad_s=pcfg.rudder_rate_rad_s,
+                                    **self.options)
         return Cadence(dt, int(round(dt / pcfg.physics_dt_s)))
 
     def start(self, out_dir: Path, stop: StopRequest) -> None:
         return None
 
     def exchange(self, meas: Any, k: int, last: bool) -> float:
-        return float(meas.rudder_cmd) if last else float(self.ctrl.update(meas.t, meas))
+        if last:
+            return float(meas.rudder_cmd)
+        try:
+            u = float(self.ctrl.update(meas.t, meas))
+        except Exception as exc:  # noqa: BLE001 - a user's controller may raise anything
+            raise ControllerError(f"controller {self.name!r} raised at t = {meas.t:.3f} s: "
+                                  f"{type(exc).__name__}: {exc}") from exc
+        if not math.isfinite(u):
+            raise ControllerError(f"controller {self.name!r} returned rudder command {u!r} at t = {meas.t:.3f} s: "
+                                  "expected a finite number (rad)")
+        return u
 
     def row(self, meas: Any) -> tuple[float, dict[str, float]]:
         return self.reference(meas.t), {"psi_i_ctrl": getattr(self.ctrl, "psi_I", float("nan"))}
@@ -104,17 +127,18 @@ class ControllerSource:
         pass
 
 
-def run_scenario(sc: Scenario, *, controller: str | None = None, duration_s: float | None = None,
+def run_scenario(sc: Scenario, *, controller: Any = None, duration_s: float | None = None,
                  seed: int | None = None, out_dir: str | Path | None = None, plots: bool = True,
                  progress: bool | None = None, controller_options: dict | None = None,
-                 stream: TextIO | None = None) -> RunResult:
+                 stream: TextIO | None = None, in_memory: bool = False) -> RunResult:
     """Run a scenario headless and write ``log.csv``, ``metrics.json`` and the figures.
 
     Parameters
     ----------
     sc : Scenario
-    controller : str, optional
-        A name of :func:`odrc.controllers.make_controller`; default the scenario's
+    controller : str or object, optional
+        A name of :func:`odrc.controllers.make_controller` (shipped, a plug-in's or
+        ``MODULE:ATTR``) or a Controller class, builder or instance; default the scenario's
         ``run.controller``.
     duration_s : float, optional
         Simulated time (s); default the scenario's ``run.duration_s``.
@@ -127,20 +151,46 @@ def run_scenario(sc: Scenario, *, controller: str | None = None, duration_s: flo
         Force the progress meter on or off; default: on for runs that take more than a few
         seconds.
 
+    in_memory : bool
+        Write no file: the log is kept in memory (``RunResult.columns``) and ``out_dir`` is
+        ignored (:func:`odrc.simulate`).
+    controller_options : dict, optional
+        Options (keyword arguments) of the controller; default the scenario's
+        ``[controller]`` table for it (:meth:`odrc.scenario.Scenario.controller_options`).
+
     Returns
     -------
     RunResult
-        ``status`` is ``completed``, ``interrupted`` or ``diverged``.
+        ``status`` is ``completed``, ``interrupted``, ``diverged`` or ``error`` (the
+        controller raised or returned NaN / inf).
     """
-    name = controller or sc.sections["run"]["controller"]
+    source = controller_source(sc, controller, controller_options)
+    name = source.name
     setup = prepare_run(sc, seed=seed, duration_s=duration_s)
-    out = Path(out_dir) if out_dir is not None else default_out_dir(sc, name)
+    if in_memory:
+        out = None
+    else:
+        out = Path(out_dir) if out_dir is not None else default_out_dir(sc, _file_name(name))
     # The loop's matrices are 4x4 to 20x20: BLAS threads only add overhead (25 % here) and
     # oversubscribe the cores when sweeps run one process per core.
     with threadpool_limits(limits=1, user_api="blas"):
-        return run_loop(setup, ControllerSource(name, controller_options), out_dir=out, title=f"{sc.name} / {name}",
+        return run_loop(setup, source, out_dir=out, title=f"{sc.name} / {name}",
                         labels={"scenario": sc.name, "controller": name, "seed": seed}, plots=plots,
                         progress=progress, stream=stream)
+
+
+def controller_source(sc: Scenario, controller: Any = None, options: dict | None = None) -> ControllerSource:
+    """The rudder source of ``controller`` (default the scenario's ``run.controller``) with
+    ``options`` (default the scenario's ``[controller]`` options for it).  Raises
+    :class:`ConfigError` for a plug-in that does not import or is not a controller."""
+    source = ControllerSource(sc.sections["run"]["controller"] if controller is None else controller)
+    source.options = dict(sc.controller_options(source.name) if options is None else options)
+    return source
+
+
+def _file_name(name: str) -> str:
+    """``name`` as a piece of a folder name (``MODULE:ATTR`` holds a ':')."""
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
 
 
 def _controller_stats(ctrl: Any) -> dict:

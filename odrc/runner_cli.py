@@ -12,7 +12,7 @@ import os
 import sys
 from typing import Sequence
 
-from .cli_common import PeerPilot, add_scenario_argument, case_runners, check_duration, parse_list
+from .cli_common import PeerPilot, add_scenario_argument, case_runners, check_controllers, check_duration, parse_list
 from .controllers.registry import IN_PROCESS_NAMES, REGISTRY
 from .errors import ConfigError
 
@@ -29,7 +29,10 @@ def add_run_commands(sub: argparse._SubParsersAction, peers: Sequence[PeerPilot]
     add_scenario_argument(p)
     shorthands = "".join(f"; {a} = {n}" for a, n in ALIASES.items())
     p.add_argument("--controller", choices=IN_PROCESS_NAMES + tuple(peer.name for peer in peers), default=None,
-                   help="controller (default: the scenario's run.controller)" + shorthands
+                   metavar="NAME|MODULE:ATTR",
+                   help="controller: " + ", ".join(IN_PROCESS_NAMES + tuple(peer.name for peer in peers))
+                        + ", or MODULE:ATTR, a Controller class or builder (docs/your-controller.md); default "
+                          "the scenario's run.controller" + shorthands
                         + "".join(f"; {peer.name} = {peer.help}" for peer in peers))
     p.add_argument("--duration", type=float, default=None, metavar="S", help="simulated seconds")
     p.add_argument("--seed", type=int, default=None, metavar="N", help="run seed (waves, current, sensors)")
@@ -44,7 +47,8 @@ def add_run_commands(sub: argparse._SubParsersAction, peers: Sequence[PeerPilot]
     p.add_argument("--scenarios", default="paper,waves", help="comma-separated names or files")
     runners = case_runners(peers)
     p.add_argument("--controllers", default="odrc,odrc-oracle,lqr,pid",
-                   help="comma-separated controllers" + (f" (external pilots too: {', '.join(runners)})" if runners else ""))
+                   help=f"comma-separated controllers: {', '.join(IN_PROCESS_NAMES)} or MODULE:ATTR"
+                        + (f" (external pilots too: {', '.join(runners)})" if runners else ""))
     p.add_argument("--duration", type=float, default=None, metavar="S")
     p.add_argument("--seed", type=int, default=1, metavar="N")
     p.add_argument("--out", default=None, metavar="DIR", help="keep the runs here (default: a temporary folder)")
@@ -53,7 +57,8 @@ def add_run_commands(sub: argparse._SubParsersAction, peers: Sequence[PeerPilot]
 
     p = sub.add_parser("view", help="open MuJoCo's interactive viewer on a running scenario")
     add_scenario_argument(p)
-    p.add_argument("--controller", choices=IN_PROCESS_NAMES, default=None)
+    p.add_argument("--controller", choices=IN_PROCESS_NAMES, default=None, metavar="NAME|MODULE:ATTR",
+                   help=f"controller: {', '.join(IN_PROCESS_NAMES)}, or MODULE:ATTR (default: the scenario's)")
     p.add_argument("--duration", type=float, default=None, metavar="S")
     p.add_argument("--screenshot", default=None, metavar="PATH",
                    help="no window: run, then write the last frame as PNG (offscreen; EGL without a display)")
@@ -90,6 +95,7 @@ def _compare(args: argparse.Namespace) -> int:
     accepted = IN_PROCESS_NAMES + tuple(n for n in runners if n not in IN_PROCESS_NAMES)
     controllers = parse_list("--controllers", args.controllers, accepted)
     check_duration("--duration", args.duration)
+    check_controllers(c for c in controllers if c not in runners)
     rows = compare(parse_list("--scenarios", args.scenarios), controllers,
                    duration_s=args.duration, seed=args.seed, out_dir=args.out, runners=runners)
     print(format_table(rows, markdown=args.markdown))

@@ -75,6 +75,35 @@ def _dof(key, v):
     return int(v)
 
 
+def _controller_name(key, v):
+    """A controller name of the registry, or ``MODULE:ATTR`` (checked for syntax; imported at run time)."""
+    if not isinstance(v, str) or v not in CONTROLLER_NAMES:
+        raise ConfigError(f"{key} = {v!r}: expected one of {CONTROLLER_NAMES.accepted_text()}")
+    return v
+
+
+def _controller_table(raw: Any) -> dict[str, Any]:
+    """The ``[controller]`` table: options (keyword arguments) of ``run.controller``, and
+    ``[controller."NAME"]`` subtables of options for the controller NAME whenever it runs.
+
+    Values are checked by the controller's builder, not here: only their TOML types are."""
+    if not isinstance(raw, dict):
+        raise ConfigError(f"[controller] = {raw!r}: expected a table of options")
+    out: dict[str, Any] = {}
+    for key, value in raw.items():
+        if not isinstance(key, str) or not key.isidentifier() and not isinstance(value, dict):
+            raise ConfigError(f"controller.{key} = {value!r}: expected an option name (a Python identifier)")
+        if isinstance(value, dict):
+            _controller_name(f"[controller.{key}]", key)
+            for opt, v in value.items():
+                if not opt.isidentifier():
+                    raise ConfigError(f"controller.{key}.{opt}: expected an option name (a Python identifier)")
+            out[key] = dict(value)
+        else:
+            out[key] = value
+    return out
+
+
 def _optional(inner) -> _Check:
     def check(key, v):
         return None if v is None else inner(key, v)
@@ -180,7 +209,7 @@ SCHEMA: dict[str, dict[str, tuple[_Check, Any]]] = {
     },
     "run": {
         "duration_s": (_num(0.0, 86400.0, lo_open=True), 100.0),
-        "controller": (_choice(*CONTROLLER_NAMES), "odrc"),
+        "controller": (_controller_name, "odrc"),
         "seed": (_int(0, 2**31 - 1), 0),
     },
 }
@@ -228,6 +257,15 @@ class Scenario:
             return 6 if self.sections["model"]["kind"] == "coefficients" else 3
         return int(d)
 
+    def controller_options(self, controller: str) -> dict[str, Any]:
+        """Keyword arguments for ``controller`` from the ``[controller]`` table: its flat keys
+        when ``controller`` is ``run.controller``, then its ``[controller."NAME"]`` subtable."""
+        table = self.sections.get("controller", {})
+        opts = {k: v for k, v in table.items() if not isinstance(v, dict)} \
+            if controller == self.sections["run"]["controller"] else {}
+        opts.update(table.get(controller, {}) if isinstance(table.get(controller), dict) else {})
+        return opts
+
     def with_overrides(self, overrides: dict[str, dict[str, Any]]) -> "Scenario":
         """A new scenario with ``{section: {key: value}}`` replaced (values in file units), revalidated."""
         raw = {sec: dict(vals) for sec, vals in self.sections.items() if sec}
@@ -253,6 +291,8 @@ def shipped_scenarios() -> dict[str, str]:
 def scenario_from_dict(raw: dict[str, Any], source: str | None = None) -> Scenario:
     """Validate a parsed TOML document against :data:`SCHEMA` and fill in the defaults."""
     sections: dict[str, dict[str, Any]] = {}
+    raw = dict(raw)
+    controller_table = _controller_table(raw.pop("controller", {}))
     for sec, keys in SCHEMA.items():
         if sec == "":
             given = {k: v for k, v in raw.items() if not isinstance(v, dict)}
@@ -272,7 +312,8 @@ def scenario_from_dict(raw: dict[str, Any], source: str | None = None) -> Scenar
     unknown_sections = sorted(k for k, v in raw.items() if isinstance(v, dict) and k not in SCHEMA)
     if unknown_sections:
         raise ConfigError(f"[{unknown_sections[0]}]: unknown section; accepted sections are "
-                          f"{', '.join(s for s in SCHEMA if s)}")
+                          f"{', '.join(s for s in SCHEMA if s)}, controller")
+    sections["controller"] = controller_table
     _cross_check(sections)
     name = sections[""]["name"] or (Path(source).stem if source else "scenario")
     return Scenario(name, sections[""]["description"], sections, source)

@@ -327,10 +327,10 @@ def view_scenario(sc: Scenario, *, controller: str | None = None, duration_s: fl
         _screenshot_path(screenshot)            # a bad path is refused before the run, not after
         _prefer_egl_without_display()
     from .plant import Plant
-    from .runner import ControllerSource, prepare_run
+    from .runner import controller_source, prepare_run
 
+    source = controller_source(sc, controller)      # a bad plug-in is refused before the window opens
     setup = prepare_run(sc, duration_s=duration_s)
-    source = ControllerSource(controller or sc.sections["run"]["controller"])
     with Plant(setup.plant) as plant:
         cadence = source.prepare(plant, setup)      # the controller exactly as `odrc run` builds it
         sea = sea_of_run(plant, sc, setup.sea)

@@ -524,6 +524,7 @@ def test_registry_flags_are_consistent():
     assert set(CLOSED_LOOP_NAMES) | set(MANOEUVRE_NAMES) == set(IN_PROCESS_NAMES)
     peers = [REGISTRY[n] for n in CONTROLLER_NAMES if n not in IN_PROCESS_NAMES]
     assert [p.name for p in peers] == ["mavlink", "ardupilot", "px4"]
+    assert all(REGISTRY[n].origin == "entry point" for n in AUTOPILOT_NAMES[3:])
     assert all(p.kind == CLOSED_LOOP and not p.options and not p.needs_design for p in peers)
 
 
@@ -533,7 +534,8 @@ def test_names_derived_from_the_registry_are_what_each_command_accepts():
     from odrc.regress.cases import DEFAULT_CONTROLLERS
     from odrc.sweep.grid import Grid
 
-    assert AUTOPILOT_CONTROLLERS == AUTOPILOT_NAMES == ("odrc", "lqr", "pid")
+    shipped = ("odrc", "lqr", "pid")   # then any installed plug-in (the example package in CI)
+    assert AUTOPILOT_CONTROLLERS == AUTOPILOT_NAMES and AUTOPILOT_NAMES[:3] == shipped
     assert DEFAULT_CONTROLLERS == ("odrc", "lqr", "pid")
     assert Grid("s", 1.0, CLOSED_LOOP_NAMES, (0.0,), (0.0,), (0.0,), (0.0,), (0,)).controllers == CLOSED_LOOP_NAMES
     for name in ("zigzag10", "mavlink"):

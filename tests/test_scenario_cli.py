@@ -119,7 +119,7 @@ def test_a_misspelt_controller_is_refused_at_load_time_with_the_accepted_names(t
 
     bad = tmp_path / "typo.toml"
     bad.write_text('[run]\ncontroller = "lqrr"\n')
-    expected = f"run.controller = 'lqrr': expected one of {', '.join(CONTROLLER_NAMES)}"
+    expected = f"run.controller = 'lqrr': expected one of {', '.join(CONTROLLER_NAMES)}, or MODULE:ATTR"
     with pytest.raises(ConfigError) as info:
         load_scenario(bad)
     assert str(info.value) == expected
@@ -131,12 +131,13 @@ def test_a_misspelt_controller_is_refused_at_load_time_with_the_accepted_names(t
 
 
 def test_loading_a_scenario_loads_no_controller_or_scipy():
-    """The schema checks run.controller against the registry without importing the controllers."""
+    """The schema checks run.controller against the registry without importing the controllers
+    (the plug-in lookup reads entry-point metadata only)."""
     probe = ("import sys, odrc.scenario as s; s.load_scenario('moderate'); "
              "print(sorted(m for m in sys.modules if m.startswith(('scipy', 'odrc.controllers'))))")
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
-    assert out.stdout.strip() == "['odrc.controllers', 'odrc.controllers.registry']"
+    assert out.stdout.strip() == "['odrc.controllers', 'odrc.controllers.plugins', 'odrc.controllers.registry']"
 
 
 def test_run_offers_every_in_process_controller_and_the_mavlink_peer(capsys):

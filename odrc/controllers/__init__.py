@@ -24,7 +24,8 @@ from typing import Any
 _SOURCES: dict[str, str] = {
     "Controller": "base", "DEFAULT_RUDDER_LIMIT_RAD": "base", "HeadingIntegrator": "base", "Measurement": "base",
     "CONTROLLER_NAMES": "registry", "REGISTRY": "registry", "ControllerSpec": "registry",
-    "make_controller": "factory",
+    "make_controller": "factory", "controller_spec": "factory", "GIVEN_ARGUMENTS": "plugins",
+    "ENTRY_POINT_GROUP": "plugins",
     "LqrController": "lqr", "reduced_gain": "lqr",
     "ResidualDisturbance": "observer", "WaveObserver": "observer",
     "DEFAULT_COMPENSATION": "odrc_controller", "OdrcController": "odrc_controller", "ReplanStats": "odrc_controller",

@@ -76,8 +76,11 @@ def check_period(name: str, value: float) -> float:
     return check_range(name, value, 0.0, None, low_open=True)
 
 
-def check_options(controller: str, options: Mapping[str, Any], accepted: tuple[str, ...]) -> None:
-    """Raise :class:`ConfigError` for the first option of ``options`` not in ``accepted``."""
+def check_options(controller: str, options: Mapping[str, Any], accepted: tuple[str, ...] | None) -> None:
+    """Raise :class:`ConfigError` for the first option of ``options`` not in ``accepted``
+    (None: any option is accepted)."""
+    if accepted is None:
+        return
     for key in options:
         if key not in accepted:
             raise ConfigError(f"{controller}.{key} = {options[key]!r}: unknown option; accepted: "

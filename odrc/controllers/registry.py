@@ -6,6 +6,10 @@ run``, ``view``, ``compare``, ``regress`` and ``sweep``, and the controllers our
 autopilot can fly (:data:`hil.autopilot.AUTOPILOT_CONTROLLERS`).  Adding a controller is
 adding an entry (and its builder) here.
 
+Shipped entries are listed below; plug-ins join them (:mod:`.plugins`): every installed
+``odrc.controllers`` entry point becomes a name like the shipped ones, and any ``MODULE:ATTR``
+is accepted wherever a closed-loop in-process name is (:class:`Names`, :func:`spec_of`).
+
 Two kinds of entry:
 
 * an **in-process** controller has a builder: :func:`make_controller` calls it and the run
@@ -61,16 +65,32 @@ class ControllerSpec:
         Whether ``odrc regress`` runs it when no ``--controllers`` are given.
     build : callable or None
         Its builder; None for an external pilot (see the module docstring).
+    description : str
+        One line: what it is (``odrc controllers``).
+    origin : str
+        ``shipped``, ``entry point`` (an installed package's), ``import path`` (``MODULE:ATTR``)
+        or ``object`` (handed to :func:`odrc.simulate`).
+    package : str
+        The distribution it comes from (``odrc`` for the shipped ones; '' when unknown).
+    takes_rudder_rate : bool
+        Whether its builder also takes ``rudder_rate_rad_s`` (the plug-ins' builders do).
+
+    ``options`` is None for a builder that takes any keyword (``**kwargs``), or for an entry
+    point not loaded yet (its builder checks them once loaded).
     """
 
     name: str
     kind: str
-    options: tuple[str, ...] = ()
+    options: tuple[str, ...] | None = ()
     needs_design: bool = False
     needs_wave_state: bool = False
     on_autopilot: bool = False
     in_suite: bool = False
     build: Builder | None = None
+    description: str = ""
+    origin: str = "shipped"
+    package: str = "odrc"
+    takes_rudder_rate: bool = False
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:  # a programming error in the table below, caught at import
@@ -153,62 +173,118 @@ def _zigzag_of(deg: float) -> Builder:
 
 _ZIGZAG_OPTIONS = ("t_start", "first_side", "turn_sign")
 
-#: Every controller name, in the order the command line lists them.
-REGISTRY: dict[str, ControllerSpec] = {spec.name: spec for spec in (
+#: The shipped controllers, in the order the command line lists them.
+SHIPPED: dict[str, ControllerSpec] = {spec.name: spec for spec in (
     ControllerSpec("odrc", CLOSED_LOOP, _ODRC_OPTIONS + ("derivative", "rudder_signal"), needs_design=True,
-                   on_autopilot=True, in_suite=True, build=_odrc("observer")),
+                   on_autopilot=True, in_suite=True, build=_odrc("observer"),
+                   description="ODRC (29): Riccati feedback, Sylvester feed-forward, compensation; wave observer (28)"),
     ControllerSpec("odrc-oracle", CLOSED_LOOP, _ODRC_OPTIONS, needs_design=True, needs_wave_state=True,
-                   build=_odrc("oracle")),
+                   build=_odrc("oracle"), description="ODRC handed the true wave state (an oracle, for comparison)"),
     # The k = 1 law (g = 0) under its own names, and the convergent receding-horizon ODRC.
     ControllerSpec("odrc-linear", CLOSED_LOOP, _ODRC_OPTIONS + ("derivative", "rudder_signal"), needs_design=True,
-                   build=_odrc("observer", "none")),
+                   build=_odrc("observer", "none"), description="ODRC without the nonlinear compensation (k = 1, g = 0)"),
     ControllerSpec("odrc-linear-oracle", CLOSED_LOOP, _ODRC_OPTIONS, needs_design=True, needs_wave_state=True,
-                   build=_odrc("oracle", "none")),
+                   build=_odrc("oracle", "none"), description="odrc-linear handed the true wave state"),
     ControllerSpec("odrc-rh", CLOSED_LOOP, _ODRC_OPTIONS + ("derivative", "rudder_signal"), needs_design=True,
-                   build=_odrc("observer", "newton")),
+                   build=_odrc("observer", "newton"),
+                   description="ODRC with a receding-horizon compensation found by a convergent (Newton) iteration"),
     ControllerSpec("odrc-rh-oracle", CLOSED_LOOP, _ODRC_OPTIONS, needs_design=True, needs_wave_state=True,
-                   build=_odrc("oracle", "newton")),
+                   build=_odrc("oracle", "newton"), description="odrc-rh handed the true wave state"),
     ControllerSpec("lqr", CLOSED_LOOP, ("integral",), needs_design=True, on_autopilot=True, in_suite=True,
-                   build=_lqr),
+                   build=_lqr, description="LQR: the Riccati state feedback u = -K x of the ODRC design, no feed-forward"),
     ControllerSpec("pid", CLOSED_LOOP, ("natural_frequency_rad_s", "damping", "integral_ratio", "method"),
-                   needs_design=True, on_autopilot=True, in_suite=True, build=_pid),
-    ControllerSpec("step", MANOEUVRE, ("angle_rad", "t_start"), build=_step),
-    ControllerSpec("zigzag", MANOEUVRE, ("rudder_rad", "heading_rad") + _ZIGZAG_OPTIONS, build=_zigzag),
-    ControllerSpec("zigzag10", MANOEUVRE, _ZIGZAG_OPTIONS, build=_zigzag_of(10.0)),
-    ControllerSpec("zigzag20", MANOEUVRE, _ZIGZAG_OPTIONS, build=_zigzag_of(20.0)),
+                   needs_design=True, on_autopilot=True, in_suite=True, build=_pid,
+                   description="PID heading autopilot, gains placed on the first-order Nomoto model"),
+    ControllerSpec("step", MANOEUVRE, ("angle_rad", "t_start"), build=_step,
+                   description="open loop: a rudder step (10 deg by default)"),
+    ControllerSpec("zigzag", MANOEUVRE, ("rudder_rad", "heading_rad") + _ZIGZAG_OPTIONS, build=_zigzag,
+                   description="open loop: a zig-zag of given rudder and heading angles"),
+    ControllerSpec("zigzag10", MANOEUVRE, _ZIGZAG_OPTIONS, build=_zigzag_of(10.0),
+                   description="open loop: the 10/10 zig-zag manoeuvre"),
+    ControllerSpec("zigzag20", MANOEUVRE, _ZIGZAG_OPTIONS, build=_zigzag_of(20.0),
+                   description="open loop: the 20/20 zig-zag manoeuvre"),
     # External pilots: no builder; the command line is given how to run them (hil.cli's
     # MAVLINK_PILOT: our autopilot; ARDUPILOT_PILOT: ArduPilot Rover SITL firmware).
-    ControllerSpec("mavlink", CLOSED_LOOP),
-    ControllerSpec("ardupilot", CLOSED_LOOP),
-    ControllerSpec("px4", CLOSED_LOOP),
+    ControllerSpec("mavlink", CLOSED_LOOP, description="our MAVLink autopilot in a second process (odrc autopilot)"),
+    ControllerSpec("ardupilot", CLOSED_LOOP, description="ArduPilot Rover SITL firmware over its JSON protocol"),
+    ControllerSpec("px4", CLOSED_LOOP, description="PX4 SITL firmware over its simulator MAVLink protocol"),
 )}
 
 
+def _with_plugins() -> tuple[dict[str, ControllerSpec], tuple[str, ...]]:
+    from .plugins import entry_point_specs
+
+    specs, refused = entry_point_specs(set(SHIPPED))
+    return {**SHIPPED, **specs}, tuple(refused)
+
+
+#: Every controller name: the shipped ones, then the installed entry points' (:mod:`.plugins`).
+REGISTRY, REFUSED_PLUGINS = _with_plugins()
+#: (REFUSED_PLUGINS: one line per installed plug-in refused, e.g. for taking a shipped name.)
+
+
+class Names(tuple):
+    """A tuple of controller names that also contains every ``MODULE:ATTR`` import path when
+    ``import_paths`` is set (plug-ins are closed-loop in-process controllers): argparse's
+    ``choices``, ``in`` tests and the error messages all take it as they take a tuple."""
+
+    import_paths: bool = False
+
+    def __new__(cls, items=(), import_paths: bool = False) -> "Names":
+        obj = super().__new__(cls, items)
+        obj.import_paths = import_paths
+        return obj
+
+    def __contains__(self, name: object) -> bool:
+        from .plugins import is_import_path
+
+        return tuple.__contains__(self, name) or (self.import_paths and is_import_path(name))
+
+    def __add__(self, other) -> "Names":
+        return Names(tuple(self) + tuple(other), self.import_paths or getattr(other, "import_paths", False))
+
+    def __radd__(self, other) -> "Names":
+        return Names(tuple(other) + tuple(self), self.import_paths or getattr(other, "import_paths", False))
+
+    def accepted_text(self) -> str:
+        """The names, comma-separated, and ``or MODULE:ATTR`` when import paths are accepted."""
+        return ", ".join(self) + (", or MODULE:ATTR" if self.import_paths else "")
+
+
 def names(*, kind: str | None = None, in_process: bool | None = None, on_autopilot: bool | None = None,
-          in_suite: bool | None = None) -> tuple[str, ...]:
-    """The registered names that match every filter given (None: any), in registry order."""
-    return tuple(s.name for s in REGISTRY.values()
-                 if (kind is None or s.kind == kind) and (in_process is None or s.in_process == in_process)
-                 and (on_autopilot is None or s.on_autopilot == on_autopilot)
-                 and (in_suite is None or s.in_suite == in_suite))
+          in_suite: bool | None = None) -> Names:
+    """The registered names that match every filter given (None: any), in registry order; the
+    result contains ``MODULE:ATTR`` paths too when a plug-in would match the filters."""
+    plugin_fits = (kind in (None, CLOSED_LOOP) and in_process in (None, True) and on_autopilot in (None, True)
+                   and in_suite in (None, False))
+    return Names((s.name for s in REGISTRY.values()
+                  if (kind is None or s.kind == kind) and (in_process is None or s.in_process == in_process)
+                  and (on_autopilot is None or s.on_autopilot == on_autopilot)
+                  and (in_suite is None or s.in_suite == in_suite)), import_paths=plugin_fits)
 
 
 #: Every name a scenario's ``run.controller`` may hold.
-CONTROLLER_NAMES: tuple[str, ...] = names()
+CONTROLLER_NAMES: Names = names()
 #: Names :func:`~odrc.controllers.make_controller` builds.
-IN_PROCESS_NAMES: tuple[str, ...] = names(in_process=True)
+IN_PROCESS_NAMES: Names = names(in_process=True)
 #: In-process closed-loop controllers (what ``regress --controllers`` and sweeps accept).
-CLOSED_LOOP_NAMES: tuple[str, ...] = names(kind=CLOSED_LOOP, in_process=True)
-MANOEUVRE_NAMES: tuple[str, ...] = names(kind=MANOEUVRE)
+CLOSED_LOOP_NAMES: Names = names(kind=CLOSED_LOOP, in_process=True)
+MANOEUVRE_NAMES: Names = names(kind=MANOEUVRE)
 #: What our MAVLink autopilot (``odrc autopilot``) can fly.
-AUTOPILOT_NAMES: tuple[str, ...] = names(on_autopilot=True)
+AUTOPILOT_NAMES: Names = names(on_autopilot=True)
 
 
 def spec_of(name: str, accepted: tuple[str, ...] = CONTROLLER_NAMES) -> ControllerSpec:
-    """The entry of ``name``, or a :class:`ConfigError` that lists the ``accepted`` names."""
+    """The entry of ``name`` (a registered name, or ``MODULE:ATTR`` if ``accepted`` takes
+    import paths: imported here), or a :class:`ConfigError` that lists the ``accepted`` names."""
     if name not in accepted:
-        raise ConfigError(f"controller = {name!r}: expected one of {', '.join(accepted)}")
-    return REGISTRY[name]
+        text = accepted.accepted_text() if isinstance(accepted, Names) else ", ".join(accepted)
+        raise ConfigError(f"controller = {name!r}: expected one of {text}")
+    if name in REGISTRY:
+        return REGISTRY[name]
+    from .plugins import spec_of_import_path
+
+    return spec_of_import_path(name)
 
 
 def is_manoeuvre(name: str) -> bool:

@@ -18,7 +18,7 @@ import sys
 from pathlib import Path
 from typing import Any, Sequence, TextIO
 
-from odrc.cli_common import PeerPilot, add_scenario_argument, check_duration, report_errors
+from odrc.cli_common import PeerPilot, add_scenario_argument, check_controllers, check_duration, report_errors
 from odrc.controllers.registry import AUTOPILOT_NAMES
 from odrc.errors import ConfigError
 
@@ -372,6 +372,7 @@ def run_mavlink(scenario, *, state: str = "truth", duration_s: float | None = No
         if controller is not None:
             raise ConfigError(f"controller = {controller!r}: expected one of {AUTOPILOT_NAMES.accepted_text()}")
         name = "odrc"
+    check_controllers([name])       # a plug-in that does not load is refused here, not in the child
     out = Path(out_dir) if out_dir is not None else default_out_dir(scenario, f"mavlink-{state}")
     out.mkdir(parents=True, exist_ok=True)
     sc_path = write_scenario_json(scenario, out / "scenario.json")
@@ -443,12 +444,15 @@ def _add_mavlink_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--autopilot-cpu", choices=AUTOPILOT_CPU_CHOICES, default="same",
                    help="with --controller mavlink: same = the autopilot shares the bridge's CPU (strict "
                         "lockstep alternates; about 2x the round trips on a VM), any = the OS decides")
+    p.add_argument("--autopilot-controller", choices=AUTOPILOT_NAMES, default=None, metavar="NAME|MODULE:ATTR",
+                   help=f"with --controller mavlink: what our autopilot flies: {', '.join(AUTOPILOT_NAMES)}, or "
+                        "MODULE:ATTR (default: the scenario's run.controller if it can, else odrc)")
 
 
 def _run_mavlink_from_args(sc, args: argparse.Namespace):
     return run_mavlink(sc, state=args.state, duration_s=args.duration, out_dir=args.out, seed=args.seed,
                        plots=not args.no_plots, progress=None if not args.quiet else False,
-                       autopilot_cpu=args.autopilot_cpu)
+                       autopilot_cpu=args.autopilot_cpu, controller=args.autopilot_controller)
 
 
 #: ``odrc run --controller mavlink``: our autopilot in a second process over MAVLink.

@@ -497,7 +497,7 @@ def test_every_in_process_entry_builds_as_its_flags_say(design):
     from odrc.controllers.registry import IN_PROCESS_NAMES, REGISTRY
 
     meas = Meas(0.0, 0.1, 0.0, 0.0, 2.0, 0.0, 0.0)
-    for name in IN_PROCESS_NAMES:
+    for name in (n for n in IN_PROCESS_NAMES if REGISTRY[n].origin == "shipped"):   # plug-ins: test_plugins.py
         spec = REGISTRY[name]
         ctrl = make_controller(name, design, dt=DT, wave_state=lambda: np.zeros(4), **_options_for(name))
         assert isinstance(ctrl, Controller), name

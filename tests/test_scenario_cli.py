@@ -137,7 +137,8 @@ def test_loading_a_scenario_loads_no_controller_or_scipy():
              "print(sorted(m for m in sys.modules if m.startswith(('scipy', 'odrc.controllers'))))")
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
-    assert out.stdout.strip() == "['odrc.controllers', 'odrc.controllers.plugins', 'odrc.controllers.registry']"
+    assert out.stdout.strip() == ("['odrc.controllers', 'odrc.controllers.plugins', 'odrc.controllers.registry', "
+                                  "'odrc.controllers.spec']")
 
 
 def test_run_offers_every_in_process_controller_and_the_mavlink_peer(capsys):

@@ -1,7 +1,7 @@
 """Controllers from outside odrc: ``MODULE:ATTR`` import paths, the ``odrc.controllers``
 entry-point group, and Python objects handed to :func:`odrc.simulate`.
 
-Each becomes a :class:`~odrc.controllers.registry.ControllerSpec` like the shipped ones, so
+Each becomes a :class:`~odrc.controllers.spec.ControllerSpec` like the shipped ones, so
 every command, the scenario schema, the regression suite, sweeps and our MAVLink autopilot
 treat it the same way.
 
@@ -36,6 +36,7 @@ import sys
 from typing import Any, Callable
 
 from ..errors import ConfigError
+from .spec import CLOSED_LOOP, ControllerSpec
 
 #: The entry-point group an installed package declares its controllers in.
 ENTRY_POINT_GROUP = "odrc.controllers"
@@ -134,7 +135,7 @@ def _signature(factory: Callable, name: str) -> tuple[tuple[str, ...], tuple[str
 
 
 def spec_of_object(name: str, obj: Any, *, origin: str, package: str = "", description: str | None = None):
-    """The :class:`~odrc.controllers.registry.ControllerSpec` of a class, builder or instance.
+    """The :class:`~odrc.controllers.spec.ControllerSpec` of a class, builder or instance.
 
     Raises
     ------
@@ -142,8 +143,6 @@ def spec_of_object(name: str, obj: Any, *, origin: str, package: str = "", descr
         ``obj`` is neither a class with ``update`` and ``reset``, nor a callable, nor an
         object with both; or its signature cannot be read.
     """
-    from .registry import CLOSED_LOOP, ControllerSpec
-
     if isinstance(obj, type):
         if not _has_protocol(obj):
             missing = [m for m in ("update", "reset") if not callable(getattr(obj, m, None))]
@@ -228,8 +227,6 @@ def entry_point_specs(taken: set[str]) -> tuple[dict, list[str]]:
     A plug-in whose name is ``taken`` (a shipped name), is not a plain name, or repeats
     another plug-in's is refused with one line; the name keeps its first meaning.
     """
-    from .registry import CLOSED_LOOP, ControllerSpec
-
     specs: dict[str, Any] = {}
     refused: list[str] = []
     for ep in entry_points():

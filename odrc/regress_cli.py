@@ -1,8 +1,13 @@
 """``odrc regress``, ``odrc sweep`` and ``odrc sweep-plot`` (hooked into :mod:`odrc.cli`).
 
 Exit codes: 0 passed / completed, 1 a metric got worse (regress) or a run failed, 2 bad
-input (one line on stderr naming the option or field), 130 a sweep interrupted by Ctrl-C or
-SIGTERM (its finished rows are kept; ``--resume`` continues).
+input (one line on stderr naming the option or field; for regress also a case asked for that
+has no baseline, before any run), 130 a sweep or a regression interrupted by Ctrl-C or SIGTERM
+(a sweep's finished rows are kept, ``--resume`` continues; a regression reports its finished
+cases, in its JUnit file too).
+
+Which controller names ``odrc regress`` accepts is decided by one function,
+:func:`odrc.regress.cases.accept_controller`.
 """
 
 from __future__ import annotations
@@ -30,16 +35,21 @@ def add_regress_commands(sub: argparse._SubParsersAction, peers: Sequence[PeerPi
                                    ".json). Exit 1 when a metric got worse beyond its tolerance.")
     p.add_argument("--update", action="store_true", help="rewrite the baselines from these runs and show the diff")
     p.add_argument("--controllers", default=None, metavar="A,B",
-                   help=f"closed-loop controllers (default {','.join(names(in_suite=True))}); external pilots "
+                   help=f"closed-loop controllers (default: those with baselines in DIR; with --update into an "
+                        f"empty DIR: {','.join(names(in_suite=True))}); external pilots "
                         f"({','.join(runners) or 'none'}) when named here, they need their firmware; manoeuvre "
                         f"scenarios run their own")
     p.add_argument("--scenarios", default=None, metavar="A,B",
                    help="scenario names or files (default: the cases that have baselines; with --update: all shipped)")
     p.add_argument("--baselines", default=DEFAULT_BASELINES, metavar="DIR",
-                   help=f"baseline folder (default {DEFAULT_BASELINES})")
+                   help=f"baseline folder (default {DEFAULT_BASELINES}); a case asked for without a baseline "
+                        f"there is an error (exit 2), --update writes it (and creates DIR)")
     p.add_argument("--workers", type=int, default=None, metavar="N", help="parallel processes (default: CPUs)")
     p.add_argument("--keep", default=None, metavar="DIR", help="keep each run's log.csv and metrics.json here")
     p.add_argument("--only-changes", action="store_true", help="print only the metrics that are not ok")
+    p.add_argument("--junit-xml", default=None, metavar="FILE",
+                   help="also write a JUnit XML report (one testcase per case, a failure per metric out of "
+                        "tolerance) for CI test reporters; written when the suite fails too")
     p.set_defaults(handler=_regress, runners=runners)
 
     p = sub.add_parser("sweep", help="grid of runs over sea state, current and seeds -> CSV and heat maps",
@@ -90,48 +100,98 @@ def _positive_workers(n: int | None) -> int:
     return n
 
 
+class _RunInterrupted(Exception):
+    """A case's run ended ``interrupted`` (Ctrl-C or SIGTERM reached it): stop the suite."""
+
+
 def _regress(args: argparse.Namespace) -> int:
+    """``odrc regress``: select the cases, run them, judge them, report; ``--update`` writes the baselines.
+
+    Returns 0 (every case passed, or ``--update`` wrote every baseline), 1 (a case failed, or
+    under ``--update`` a run did not complete and its baseline was not written) or 130 (interrupted:
+    the cases finished so far are reported, in the JUnit file too; ``--update`` writes nothing).
+    Bad input, including a case asked for that has no baseline, raises :class:`ConfigError` (2)
+    before any run starts.
+    """
+    import datetime
+    import time
+
     from .regress.baselines import update_baseline
     from .regress.cases import select_cases
+    from .regress.junit import check_junit_path, write_junit
     from .regress.report import format_report, summary
-    from .regress.suite import run_regression
+    from .regress.suite import judge_results, run_regression
+    from .stop import Terminated, signals_raise
 
     workers = _positive_workers(args.workers)
+    junit = check_junit_path(args.junit_xml) if args.junit_xml is not None else None
     ctrls = parse_list("--controllers", args.controllers) if args.controllers else None
     scens = parse_list("--scenarios", args.scenarios) if args.scenarios else None
     base_dir = Path(args.baselines)
+    if base_dir.exists() and not base_dir.is_dir():
+        raise ConfigError(f"--baselines = {args.baselines!r}: not a folder; expected the baseline folder")
     if not args.update and not base_dir.is_dir():
         raise ConfigError(f"--baselines = {args.baselines!r}: no such folder; expected the baseline folder "
                           f"(run from the repository root, or odrc regress --update to create it)")
-    cases = select_cases(base_dir, scens, ctrls, all_shipped=args.update, runners=getattr(args, "runners", None))
+    cases = select_cases(base_dir, scens, ctrls, update=args.update, runners=getattr(args, "runners", None))
     if not cases:
         raise ConfigError(f"--baselines = {args.baselines!r}: no baseline files (<scenario>__<controller>.json) "
-                          f"match; expected some, or odrc regress --update to write them")
+                          f"match; expected some, or the same command with --update to write them")
+    if args.update:
+        try:
+            base_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise ConfigError(f"--baselines = {args.baselines!r}: cannot create the folder ({exc.strerror}); "
+                              f"expected a folder odrc may write") from None
     print(f"odrc regress: {len(cases)} cases on {min(workers, len(cases))} workers, baselines in {base_dir}",
           file=sys.stderr)
-    done = [0]
+    finished = []
 
     def tick(res):
-        done[0] += 1
+        if res.metrics is not None and res.metrics.get("status") == "interrupted":
+            raise _RunInterrupted(res.case.label)  # a signal reached the run: not a result
+        finished.append(res)
         state = "error" if res.error else res.metrics.get("status")
-        print(f"  [{done[0]:>3}/{len(cases)}] {res.case.label} ({state}, {res.wall_s:.1f} s)", file=sys.stderr)
+        print(f"  [{len(finished):>3}/{len(cases)}] {res.case.label} ({state}, {res.wall_s:.1f} s)", file=sys.stderr)
 
-    out = run_regression(cases, base_dir, workers, args.keep, on_result=tick)
+    started, t0 = datetime.datetime.now(), time.monotonic()
+    try:
+        with signals_raise():
+            out = run_regression(cases, base_dir, workers, args.keep, on_result=tick, updating=args.update)
+    except (KeyboardInterrupt, Terminated, _RunInterrupted):
+        order = {c.key: i for i, c in enumerate(cases)}
+        finished.sort(key=lambda r: order.get(r.case.key, len(cases)))
+        reports = judge_results(finished, base_dir, args.update)
+        print(summary(reports, time.monotonic() - t0))
+        if junit is not None:
+            done = {r.case.key for r in finished}
+            write_junit(junit, reports, time.monotonic() - t0, base_dir, started=started,
+                        not_run=[c for c in cases if c.key not in done],
+                        not_run_reason="not run: the suite was interrupted")
+            print(f"odrc regress: JUnit report of the {len(finished)} finished cases in {junit}", file=sys.stderr)
+        print(f"odrc regress: interrupted after {len(finished)} of {len(cases)} cases"
+              + ("; no baseline written" if args.update else ""), file=sys.stderr)
+        return 130
     if args.update:
         print("compared with the baselines as they were before --update:\n")
     for rep in out.reports:
         print(format_report(rep, args.only_changes))
         print()
     print(summary(out.reports, out.wall_s))
+    if junit is not None:
+        write_junit(junit, out.reports, out.wall_s, base_dir, started=started)
+        print(f"odrc regress: JUnit report in {junit}", file=sys.stderr)
     if not args.update:
         return out.exit_code
     print("\n--update:")
+    unwritten = 0
     for rep in out.reports:
         what, diff = update_baseline(rep.result, base_dir)
+        unwritten += what.startswith("not written")
         print(f"  {rep.case.key}.json: {what}")
         if diff:
             print(diff, end="" if diff.endswith("\n") else "\n")
-    return 0
+    return 1 if unwritten else 0
 
 
 def _sweep(args: argparse.Namespace) -> int:

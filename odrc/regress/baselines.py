@@ -7,7 +7,8 @@ A baseline ``<scenario>__<controller>.json`` holds, for every metric of a case's
      "metrics": {"rms_psi_e": {"value": 0.2157, "direction": "lower",
                                "rel_tol": 0.001, "abs_tol": 1e-06}, ...}}
 
-plus ``written_with`` (the versions and machine that wrote it, for the reader).
+plus ``written_with`` (the versions of odrc and its stack and the machine that wrote it, for
+the reader).
 """
 
 from __future__ import annotations
@@ -88,6 +89,15 @@ def load_baseline(path: str | Path) -> dict:
     return parse_baseline(data, str(path))
 
 
+def _odrc_version() -> str:
+    from importlib import metadata
+
+    try:
+        return metadata.version("odrc")
+    except metadata.PackageNotFoundError:  # pragma: no cover - run from a bare checkout
+        return "unknown"
+
+
 def make_baseline(case: Case, metrics: dict, previous: dict | None = None) -> dict:
     """A baseline document from a run's metrics; rules kept from ``previous`` where it had them."""
     import mujoco
@@ -105,7 +115,7 @@ def make_baseline(case: Case, metrics: dict, previous: dict | None = None) -> di
         entries[name] = {"value": value, "direction": rule.direction, "rel_tol": rule.rel_tol, "abs_tol": rule.abs_tol}
     return {"format": BASELINE_FORMAT, "scenario": case.scenario.name, "controller": case.controller,
             "seed": case.seed, "duration_s": case.duration_s,
-            "written_with": {"python": platform.python_version(), "numpy": numpy.__version__,
+            "written_with": {"odrc": _odrc_version(), "python": platform.python_version(), "numpy": numpy.__version__,
                              "scipy": scipy.__version__, "mujoco": mujoco.__version__,
                              "machine": platform.machine(), "system": platform.system()},
             "metrics": entries}
@@ -118,12 +128,17 @@ def baseline_text(doc: dict) -> str:
 def update_baseline(result: CaseResult, baseline_dir: str | Path) -> tuple[str, str]:
     """Write the case's baseline from its result; returns (what happened, unified diff).
 
-    Rules (direction, tolerances) already in the file are kept.  A file whose judged values
-    are all unchanged is not rewritten (only machine-dependent values would differ).
+    Rules (direction, tolerances) already in the file are kept; a new file takes the rules of
+    :func:`~.judge.rule_for`, as the shipped baselines did.  A file whose judged values are all
+    unchanged is not rewritten (only machine-dependent values would differ).  A run that did not
+    complete (an error, or status diverged / interrupted) writes nothing; the returned text
+    then starts with ``not written``.
     """
     case = result.case
     if result.metrics is None:
         return "not written (the run failed)", ""
+    if result.metrics.get("status") not in ("completed", None):
+        return f"not written (the run ended {result.metrics.get('status')})", ""
     path = baseline_path(baseline_dir, case.scenario.name, case.controller)
     old_text = path.read_text(encoding="utf-8") if path.exists() else ""
     previous = load_baseline(path) if path.exists() else None

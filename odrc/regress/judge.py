@@ -46,6 +46,9 @@ DEFAULT_RULES: dict[str, Rule] = {
     "J": _TRACK, "rms_psi_e": _TRACK, "max_abs_psi_e": _TRACK, "iae_psi_e": _TRACK,
     "rms_rudder": _TRACK, "rms_rudder_rate": _TRACK,
     "saturated_fraction": Rule("lower", abs_tol=2e-3),
+    # Control periods whose command exceeded the rudder limit (and was clipped): a few
+    # periods of slack, as saturated_fraction has a few samples.
+    "rudder_clipped_steps": Rule("lower", abs_tol=3.0),
     # The last exit from a 2 deg band moves by whole crossings under small changes.
     "settling_time_s": Rule("lower", rel_tol=0.02, abs_tol=1.0),
     "controller_safeguard_events": Rule("lower"),

@@ -70,6 +70,27 @@ def plugdir(tmp_path):
     return tmp_path
 
 
+class Result:
+    def __init__(self, returncode: int, stdout: str, stderr: str) -> None:
+        self.returncode, self.stdout, self.stderr = returncode, stdout, stderr
+
+
+@pytest.fixture
+def in_process(plugdir, monkeypatch, capsys):
+    """``odrc ...`` run by :func:`odrc.cli.main` in this process, from ``plugdir`` (the compiled
+    plant is built once per process: a subprocess per run would pay it each time)."""
+    from odrc.cli import main
+
+    monkeypatch.chdir(plugdir)
+
+    def run(*args: str) -> Result:
+        capsys.readouterr()
+        code = main(list(args))
+        out = capsys.readouterr()
+        return Result(code, out.out, out.err)
+    return run
+
+
 def odrc_cli(cwd: Path, *args: str, timeout: float = 180, env: dict | None = None):
     return subprocess.run([sys.executable, "-m", "odrc", *args], cwd=cwd, capture_output=True, text=True,
                           timeout=timeout, env=env)
@@ -97,20 +118,20 @@ def test_a_bad_plug_in_is_one_line_exit_2_and_no_run_folder(plugdir, controller,
     assert not (plugdir / "run").exists() and not (plugdir / "runs").exists()
 
 
-def test_an_unknown_controller_option_names_the_accepted_ones(plugdir):
+def test_an_unknown_controller_option_names_the_accepted_ones(plugdir, in_process):
     (plugdir / "s.toml").write_text('[run]\ncontroller = "myplug:Proportional"\nduration_s = 1.0\n'
                                     '[controller]\ngian = 3.0\n')
-    out = odrc_cli(plugdir, "run", "--scenario", "s.toml", "--out", "run")
+    out = in_process("run", "--scenario", "s.toml", "--out", "run")
     assert out.returncode == 2, out.stderr
     assert one_error_line(out) == ("odrc: error: myplug:Proportional.gian = 3.0: unknown option; accepted: "
                                    "gain, bias_rad")
     assert not (plugdir / "run").exists()
 
 
-def test_options_from_the_controller_table_reach_the_plug_in_with_what_it_is_given(plugdir):
+def test_options_from_the_controller_table_reach_the_plug_in_with_what_it_is_given(plugdir, in_process):
     (plugdir / "s.toml").write_text('[run]\ncontroller = "myplug:Proportional"\nduration_s = 2.0\n'
                                     '[rudder]\nrate_deg_s = 20.0\n[controller]\ngain = 3.5\n')
-    out = odrc_cli(plugdir, "run", "--scenario", "s.toml", "--out", "run", "--no-plots", "--quiet")
+    out = in_process("run", "--scenario", "s.toml", "--out", "run", "--no-plots", "--quiet")
     assert out.returncode == 0, out.stderr
     m = json.loads((plugdir / "run" / "metrics.json").read_text())
     assert m["plugin_gain"] == 3.5 and m["controller"] == "myplug:Proportional"
@@ -123,8 +144,9 @@ def test_options_from_the_controller_table_reach_the_plug_in_with_what_it_is_giv
     ("myplug:RaisesAtTen", "raised at t = 1.000 s: ZeroDivisionError: controller bug"),
     ("myplug:ReturnsNaN", "returned rudder command nan at t = 1.000 s"),
 ])
-def test_a_controller_failing_mid_run_ends_it_with_status_error_and_keeps_the_files(plugdir, controller, message):
-    out = odrc_cli(plugdir, "run", "--scenario", "paper", "--controller", controller, "--duration", "3",
+def test_a_controller_failing_mid_run_ends_it_with_status_error_and_keeps_the_files(plugdir, in_process, controller,
+                                                                                  message):
+    out = in_process("run", "--scenario", "paper", "--controller", controller, "--duration", "3",
                    "--out", "run", "--no-plots")
     assert out.returncode == 1, out.stderr
     m = json.loads((plugdir / "run" / "metrics.json").read_text())
@@ -134,8 +156,8 @@ def test_a_controller_failing_mid_run_ends_it_with_status_error_and_keeps_the_fi
     assert message in out.stdout                               # the summary says why
 
 
-def test_commands_beyond_the_rudder_limit_are_clipped_and_counted(plugdir):
-    out = odrc_cli(plugdir, "run", "--scenario", "paper", "--controller", "myplug:AlwaysHard", "--duration", "2",
+def test_commands_beyond_the_rudder_limit_are_clipped_and_counted(plugdir, in_process):
+    out = in_process("run", "--scenario", "paper", "--controller", "myplug:AlwaysHard", "--duration", "2",
                    "--out", "run", "--no-plots", "--quiet")
     assert out.returncode == 0, out.stderr
     m = json.loads((plugdir / "run" / "metrics.json").read_text())

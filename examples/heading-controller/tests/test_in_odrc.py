@@ -48,16 +48,18 @@ def test_the_notch_sits_at_the_dominant_wave_and_the_gains_place_the_poles():
     assert abs(K * ctrl.Kp / T - wn**2) < 1e-12 and abs((1 + K * ctrl.Kd) / T - 2 * zeta * wn) < 1e-12
 
 
-def test_run_and_compare(tmp_path):
-    out = odrc("run", "--scenario", "heading-steps", "--controller", NAME, "--duration", "120", "--seed", "1",
-               "--out", "run", "--no-plots", cwd=tmp_path)
-    assert out.returncode == 0, out.stderr
+def test_run_and_compare(tmp_path, monkeypatch, capsys):
+    from odrc.cli import main
+
+    monkeypatch.chdir(tmp_path)      # in this process: the compiled plant is built once for both
+    assert main(["run", "--scenario", "heading-steps", "--controller", NAME, "--duration", "120", "--seed", "1",
+                 "--out", "run", "--no-plots", "--quiet"]) == 0
     m = json.loads((tmp_path / "run" / "metrics.json").read_text())
     assert m["status"] == "completed" and m["controller"] == NAME and m["rudder_clipped_steps"] >= 0
-    out = odrc("compare", "--scenarios", "moderate", "--controllers", f"{NAME},lqr", "--duration", "30",
-               cwd=tmp_path)
-    assert out.returncode == 0, out.stderr
-    assert NAME in out.stdout and "lqr" in out.stdout
+    capsys.readouterr()
+    assert main(["compare", "--scenarios", "moderate", "--controllers", f"{NAME},lqr", "--duration", "30"]) == 0
+    table = capsys.readouterr().out
+    assert "moderate" in table and NAME in table and "lqr" in table
 
 
 def test_regress_on_the_packages_own_baselines_with_junit_xml(tmp_path):

@@ -2,12 +2,15 @@
 
 Every metric is in SI units and radians.  ``J`` is the paper's average index (16) on the
 run: (1/T) int (x^T Q x + R delta^2) dt with x = [v, r, psi_e, psi_I] from the log and delta
-the actual rudder angle (the input the hull received).
+the actual rudder angle (the input the hull received); the integrand is written once,
+:func:`index_integrand` (the Gymnasium environment's reward is made of it too), and the
+integral is the trapezoid rule over the logged rows.
 """
 
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import scipy.integrate
@@ -21,6 +24,30 @@ METRIC_COLUMNS = ("t", "v", "r", "psi_e", "psi_i", "psi_ref", "rudder", "rudder_
 #: The keys :func:`tracking_metrics` returns.
 TRACKING_KEYS = ("J", "rms_psi_e", "max_abs_psi_e", "iae_psi_e", "rms_rudder", "rms_rudder_rate",
                  "saturated_fraction", "settling_time_s")
+
+
+def index_integrand(v: Any, r: Any, psi_e: Any, psi_i: Any, rudder: Any, Q: np.ndarray, R: float) -> np.ndarray:
+    """The integrand of index (16), x^T Q x + R delta^2, row by row.
+
+    Parameters
+    ----------
+    v, r, psi_e, psi_i : arrays (n,) or floats
+        The state x = [v, r, psi_e, psi_I] of (6): sway (m/s), yaw rate (rad/s), heading
+        error (rad), its integral (rad s), as the log's columns hold them.
+    rudder : array (n,) or float
+        delta, the actual rudder angle (rad).
+    Q : (4, 4), R : float
+        Weights of (16).
+
+    Returns
+    -------
+    ndarray (n,)
+        One value per row (n = 1 for floats).  :func:`tracking_metrics` averages it over the
+        run by the trapezoid rule: J = (1/T) int f dt.
+    """
+    x = np.column_stack([np.atleast_1d(v), np.atleast_1d(r), np.atleast_1d(psi_e), np.atleast_1d(psi_i)])
+    rudder = np.atleast_1d(np.asarray(rudder, float))
+    return np.einsum("ni,ij,nj->n", x, Q, x) + R * rudder**2
 
 
 def _rms(a: np.ndarray) -> float:
@@ -63,11 +90,10 @@ def tracking_metrics(log: dict[str, np.ndarray], Q: np.ndarray, R: float,
     out: dict[str, float] = {k: float("nan") for k in TRACKING_KEYS}
     if t.size < 2:
         return out
-    x = np.column_stack([log["v"], log["r"], log["psi_e"], log["psi_i"]])
     rudder = np.asarray(log["rudder"], float)
     psi_e = np.asarray(log["psi_e"], float)
     T = t[-1] - t[0]
-    integrand = np.einsum("ni,ij,nj->n", x, Q, x) + R * rudder**2
+    integrand = index_integrand(log["v"], log["r"], psi_e, log["psi_i"], rudder, Q, R)
     out["J"] = float(scipy.integrate.trapezoid(integrand, t) / T)
     out["rms_psi_e"] = _rms(psi_e)
     out["max_abs_psi_e"] = float(np.max(np.abs(psi_e)))

@@ -9,6 +9,12 @@ Memory does not grow with the run: no row is kept.  At :meth:`RunRecorder.close`
 are computed from the columns they need, read back from ``log.csv`` (each value is written
 as ``repr(float)``, which reads back to the same bits, so the metrics are those of the
 values logged), and the figures are drawn from the log in chunks (:mod:`odrc.plots`).
+
+In memory (``out_dir=None``: :func:`odrc.simulate`, the Gymnasium environment) no file is
+written: the rows are kept in a float64 array that grows by doubling, holding the values
+themselves (``float(v)``, which is what ``repr(float(v))`` reads back to), and
+:meth:`RunRecorder.close` computes the same metrics (:func:`odrc.metrics.tracking_metrics`)
+from them.
 """
 
 from __future__ import annotations
@@ -59,12 +65,13 @@ def _jsonable(v: Any) -> Any:
 
 
 class RunRecorder:
-    """Writes one run's outputs into ``out_dir``.
+    """Writes one run's outputs into ``out_dir``, or keeps its rows in memory.
 
     Parameters
     ----------
-    out_dir : path
-        Created if missing.
+    out_dir : path or None
+        Created if missing.  None: nothing is written; the rows stay in memory
+        (:meth:`columns_as_arrays`) and :meth:`close` returns the metrics alone.
     Q, R : weights of index (16) for the ``J`` metric.
     rudder_limit_rad : float
         For ``saturated_fraction``.
@@ -76,33 +83,58 @@ class RunRecorder:
         Figure titles.
     """
 
-    def __init__(self, out_dir: str | Path, *, Q: np.ndarray, R: float, rudder_limit_rad: float,
+    #: Rows a recorder in memory holds before it first grows (:meth:`reserve` sizes it).
+    INITIAL_ROWS = 1024
+
+    def __init__(self, out_dir: str | Path | None, *, Q: np.ndarray, R: float, rudder_limit_rad: float,
                  physics_dt_s: float, extra_columns: Sequence[str] = (), title: str = "") -> None:
-        self.out_dir = Path(out_dir)
-        try:
-            self.out_dir.mkdir(parents=True, exist_ok=True)
-            self._file = open(self.out_dir / "log.csv", "w", newline="", encoding="utf-8")
-        except OSError as exc:
-            raise ConfigError(f"out = {str(out_dir)!r}: cannot write the run's files there ({exc.strerror})") from None
+        self.columns = LOG_COLUMNS + tuple(extra_columns)
+        self.out_dir = None if out_dir is None else Path(out_dir)
+        self._file: Any = None
+        self._buf: np.ndarray | None = None
+        if self.out_dir is None:
+            self._buf = np.empty((self.INITIAL_ROWS, len(self.columns)))
+        else:
+            try:
+                self.out_dir.mkdir(parents=True, exist_ok=True)
+                self._file = open(self.out_dir / "log.csv", "w", newline="", encoding="utf-8")
+            except OSError as exc:
+                raise ConfigError(f"out = {str(out_dir)!r}: cannot write the run's files there "
+                                  f"({exc.strerror})") from None
         self.Q = np.asarray(Q, float)
         self.R = float(R)
         self.rudder_limit_rad = float(rudder_limit_rad)
         self.physics_dt_s = float(physics_dt_s)
-        self.columns = LOG_COLUMNS + tuple(extra_columns)
         self.title = title
         self._rows = 0
-        self._csv = csv.writer(self._file)
-        self._csv.writerow(self.columns)
-        self._file.flush()
+        if self._file is not None:
+            self._csv = csv.writer(self._file)
+            self._csv.writerow(self.columns)
+            self._file.flush()
         self.metrics: dict[str, Any] | None = None
 
     @property
-    def log_path(self) -> Path:
-        return self.out_dir / "log.csv"
+    def in_memory(self) -> bool:
+        """The rows are kept in memory and no file is written (``out_dir=None``)."""
+        return self._buf is not None
+
+    @property
+    def log_path(self) -> Path | None:
+        """``out_dir / "log.csv"``; None in memory."""
+        return None if self.out_dir is None else self.out_dir / "log.csv"
 
     @property
     def rows(self) -> int:
         return self._rows
+
+    def reserve(self, rows: int) -> None:
+        """Room for ``rows`` rows in all (in memory; nothing to do for a file): a run that
+        knows its length allocates once."""
+        buf = self._buf
+        if buf is not None and rows > buf.shape[0]:
+            grown = np.empty((int(rows), buf.shape[1]))
+            grown[:self._rows] = buf[:self._rows]
+            self._buf = grown
 
     def record(self, meas: Any, *, psi_ref: float, psi_i: float, rudder_cmd: float,
                extra: dict[str, float] | None = None) -> None:
@@ -116,33 +148,60 @@ class RunRecorder:
         if len(self.columns) > len(LOG_COLUMNS):
             extra = extra or {}
             row.extend(float(extra.get(k, float("nan"))) for k in self.columns[len(LOG_COLUMNS):])
-        self._csv.writerow([repr(float(v)) for v in row])
-        self._file.flush()
+        buf = self._buf
+        if buf is not None:
+            if self._rows == buf.shape[0]:
+                self.reserve(2 * buf.shape[0])
+                buf = self._buf
+            # float(v): the float64 that the CSV's repr(float(v)) reads back to
+            buf[self._rows] = [float(v) for v in row]
+        else:
+            self._csv.writerow([repr(float(v)) for v in row])
+            self._file.flush()
         self._rows += 1
 
     def columns_as_arrays(self, columns: Sequence[str] | None = None) -> dict[str, np.ndarray]:
-        """The log so far as ``{column: array}`` (read back from ``log.csv``; default every column)."""
+        """The log so far as ``{column: array}`` (default every column): read back from
+        ``log.csv``, or copies of the rows in memory.
+
+        Raises
+        ------
+        ValueError
+            A column the log does not have.
+        """
+        names = self.columns if columns is None else columns
+        if self._buf is not None:
+            missing = [c for c in names if c not in self.columns]
+            if missing:
+                raise ValueError(f"no column {', '.join(missing)} (the log has {', '.join(self.columns)})")
+            rows = self._buf[:self._rows]
+            return {c: rows[:, self.columns.index(c)].copy() for c in names}
         if not self._file.closed:
             self._file.flush()
-        return read_columns(self.log_path, self.columns if columns is None else columns, rows=self._rows)
+        return read_columns(self.log_path, names, rows=self._rows)
 
     def close(self, *, status: str = "completed", extra_metrics: dict[str, Any] | None = None,
               plots: bool = True) -> dict[str, Any]:
         """Close the log, write ``metrics.json`` (and the figures) and return the metrics.
 
+        In memory, the metrics are computed alike and nothing is written (no figures either).
         Safe to call more than once; the first call's result is kept.
         """
         if self.metrics is not None:
             return self.metrics
         if status not in STATUSES:
             raise ValueError(f"status = {status!r}: expected one of {', '.join(STATUSES)}")
-        self._file.close()
+        if self._file is not None:
+            self._file.close()
         log = self.columns_as_arrays(METRIC_COLUMNS)
         metrics: dict[str, Any] = dict(tracking_metrics(log, self.Q, self.R, self.rudder_limit_rad))
         del log                                   # before the figures read the log again
         metrics.update({"status": status, "rows": self.rows, "physics_dt_s": self.physics_dt_s})
         metrics.update(extra_metrics or {})
         metrics = _jsonable(metrics)
+        if self.out_dir is None:                  # in memory: the metrics, no file
+            self.metrics = metrics
+            return metrics
         with open(self.out_dir / "metrics.json", "w", encoding="utf-8") as fh:
             json.dump(metrics, fh, indent=2, sort_keys=True)
             fh.write("\n")

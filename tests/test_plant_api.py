@@ -59,14 +59,27 @@ def test_callback_installed_and_restored(cfg):
         mujoco.set_mjcb_control(None)
 
 
-def test_second_concurrent_plant_is_refused(cfg):
-    second = Plant(cfg)  # built before: compiling while a plant is active is refused too
-    with Plant(cfg):
-        with pytest.raises(PlantBusyError, match="another odrc plant"):
-            with second:
-                pass
-        with pytest.raises(PlantBusyError, match="cannot compile"):
-            Plant(cfg)
+def test_second_concurrent_plant_is_served_and_one_plant_enters_once(cfg):
+    """Several plants share MuJoCo's global callback (tests/test_plant_multi.py has the
+    physics); one plant cannot be entered twice; plants can be built while others are
+    active (the hull is compiled once per process and copied)."""
+    second = Plant(cfg)
+    with Plant(cfg) as first:
+        with second:
+            third = Plant(cfg)              # no compile needed while plants are active
+            with third:
+                first.step(0.1, 5)
+                second.step(0.1, 5)
+                third.step(0.1, 5)
+                assert first.measurement().r == second.measurement().r == third.measurement().r
+            with pytest.raises(PlantBusyError, match="already active"):
+                with second:
+                    pass
+            second.step(0.0)                # the refusal left it active
+        with pytest.raises(PlantBusyError, match="not active"):
+            second.step(0.0)
+        first.step(0.0)
+    assert mujoco.get_mjcb_control() is None
     with Plant(cfg) as p:  # free again afterwards
         p.step(0.0)
 

@@ -270,24 +270,65 @@ def test_a_kernel_clock_apart_from_mujocos_fails_loudly():
             plant.step(0.1, 10)
 
 
+def table_is_empty():
+    return not fastpath._SLOTS.any() and fastpath._HEAD[fastpath._HD_USED] == 0
+
+
 def test_installed_restored_and_busy_semantics():
     cfg = PlantConfig(coefficient_model(), callback="compiled")
     assert mujoco.get_mjcb_control() is None
     second = Plant(cfg)
     with Plant(cfg) as plant:
         hy = plant._hydro
-        assert hy.compiled_active and fastpath._SLOT[fastpath._SL_DATA] == plant.data._address
-        with pytest.raises(PlantBusyError, match="another odrc plant"):
-            with second:
-                pass
-        assert fastpath._SLOT[fastpath._SL_DATA] == plant.data._address   # untouched by the refusal
+        assert hy.compiled_active and fastpath._SLOTS[hy.slot, fastpath._SL_DATA] == plant.data._address
+        with second:    # a second plant takes a slot of its own; the first one's is untouched
+            h2 = second._hydro
+            assert h2.compiled_active and h2.slot != hy.slot
+            assert fastpath._SLOTS[h2.slot, fastpath._SL_DATA] == second.data._address
+            assert mujoco.get_mjcb_control() is hy._cfunc.ctypes
+            with pytest.raises(PlantBusyError, match="already active"):
+                with second:
+                    pass
+            assert fastpath._SLOTS[h2.slot, fastpath._SL_DATA] == second.data._address   # untouched by the refusal
+        assert h2.slot == -1 and not fastpath._SLOTS[1:].any() and fastpath._HEAD[fastpath._HD_USED] == 1
+        assert fastpath._SLOTS[hy.slot, fastpath._SL_DATA] == plant.data._address
         plant.step(0.2, 250)
         assert plant.measurement().r != 0.0
-    assert mujoco.get_mjcb_control() is None and not fastpath._SLOT.any()
+    assert mujoco.get_mjcb_control() is None and table_is_empty()
     with pytest.raises(RuntimeError, match="boom"):
         with Plant(cfg):
             raise RuntimeError("boom")
-    assert mujoco.get_mjcb_control() is None and not fastpath._SLOT.any()
+    assert mujoco.get_mjcb_control() is None and table_is_empty()
+
+
+def test_the_table_is_full_at_its_capacity():
+    """More compiled plants than the table's slots: a one-line PlantBusyError naming the limit.
+    The first CAPACITY - 2 slots hold addresses no MjData has, so the callback scans a full
+    table; the plants already active are unharmed."""
+    cfg = PlantConfig(coefficient_model(), callback="compiled")
+    with Plant(cfg) as p:
+        p.step(0.2, 10)
+        ref = p.measurement()
+    plants = [Plant(cfg) for _ in range(3)]
+    n = fastpath.CAPACITY - 2
+    fastpath._SLOTS[:n, fastpath._SL_DATA] = np.arange(1, n + 1)
+    fastpath._HEAD[fastpath._HD_USED] = n
+    try:
+        with plants[0], plants[1]:
+            assert {plants[0]._hydro.slot, plants[1]._hydro.slot} == {n, n + 1}
+            with pytest.raises(PlantBusyError, match=f"^{fastpath.CAPACITY} compiled odrc plants are active") as exc:
+                with plants[2]:
+                    pass
+            assert "\n" not in str(exc.value) and "fastpath.CAPACITY" in str(exc.value)
+            assert mujoco.get_mjcb_control() is plants[0]._hydro._cfunc.ctypes
+            plants[0].step(0.2, 10)
+            plants[1].step(0.2, 10)
+            got = [p.measurement() for p in plants[:2]]
+            assert got[0].r == got[1].r == ref.r and got[0].psi == got[1].psi == ref.psi
+    finally:
+        fastpath._SLOTS[:n] = 0
+        fastpath._HEAD[fastpath._HD_USED] = 0
+    assert mujoco.get_mjcb_control() is None and table_is_empty()
 
 
 def test_python_previous_callback_falls_back_to_python():

@@ -9,10 +9,16 @@ Public API
                                             ``time``, ``dt``, ``model``, ``data``
 ``Measurement``                             frozen, NED/FRD (see its docstring)
 ``reference_trajectory(config, t_grid, rudder_of_t)``  pure solve_ivp reference (no MuJoCo)
-``mjcf_path()``, ``load_model(config)``     the MJCF and the configured MjModel
-``PlantBusyError``                          a second plant while one holds the global callback
+``mjcf_path()``, ``load_model(config)``     the MJCF and the configured MjModel (a copy of
+                                            the hull compiled once per process)
+``PlantBusyError``                          a plant used outside its ``with`` block or entered
+                                            twice; more compiled plants than the table holds
 ``odrc.plant.kernel``                       the physics and the per-step work, written once for
                                             the Python and the compiled (numba) callback
+
+Any number of plants can be active in one process, stepped interleaved or from threads of
+their own (one thread per plant): MuJoCo's global control callback dispatches to the plant
+that owns the MjData it is called for (:mod:`odrc.plant.hydro`, :mod:`odrc.plant.fastpath`).
 
 Frames: MuJoCo world NWU (x north, y west, z up), body FLU; NED heading psi = -MuJoCo yaw,
 positive to starboard.  See ``mjcf/auv.xml`` and :mod:`odrc.plant.hydro`.

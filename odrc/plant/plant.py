@@ -7,8 +7,11 @@ z down (depth, positive below the surface), psi from north positive to starboard
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
+import os
+import threading
 import warnings
 from dataclasses import dataclass
 from importlib import resources
@@ -41,16 +44,38 @@ def mjcf_path(name: str = "auv.xml") -> Path:
     return path
 
 
-def load_model(config: PlantConfig) -> mujoco.MjModel:
-    """The hull model with the config's timestep, integrator, servo limits and seabed depth.
+_compiled_models: dict[tuple[str, int, int], mujoco.MjModel] = {}   # (path, mtime, size) -> as compiled
+_models_lock = threading.Lock()
 
-    Raises :class:`PlantBusyError` while a plant is active (see :func:`hydro.compile_model`).
+
+def compiled_mjcf(path: str) -> mujoco.MjModel:
+    """A new copy of the MJCF at ``path`` as MuJoCo compiles it, compiled once per process.
+
+    The compiled model is kept (keyed by the path and the file's modification time and size,
+    so an edited file is compiled again) and each call returns a copy (``copy.copy``, MuJoCo's
+    ``mj_copyModel``: every array to the bit, tests/test_plant_multi.py runs both).  So after
+    the first plant of a process no plant needs MuJoCo's compiler, which cannot run while a
+    Python control callback serves active plants (:func:`hydro.compile_model`).  Thread-safe.
+    """
+    st = os.stat(path)
+    key = (path, st.st_mtime_ns, st.st_size)
+    with _models_lock:
+        model = _compiled_models.get(key)
+        if model is None:
+            model = compile_model(lambda: mujoco.MjModel.from_xml_path(path))
+            for old in [k for k in _compiled_models if k[0] == path]:
+                del _compiled_models[old]
+            _compiled_models[key] = model
+        return copy.copy(model)
+
+
+def configure_model(m: mujoco.MjModel, config: PlantConfig) -> mujoco.MjModel:
+    """Apply the config's timestep, integrator, servo limits and seabed depth to ``m`` (in
+    place; returns ``m``).
 
     Servo gains are rescaled to the timestep: kp = J / dt^2 and hinge damping c = 2 J / dt
     (critically damped, omega_n = 1 / dt) with J the hinge armature.
     """
-    path = str(mjcf_path())
-    m = compile_model(lambda: mujoco.MjModel.from_xml_path(path))
     h = config.physics_dt_s
     m.opt.timestep = h
     m.opt.integrator = _INTEGRATORS[config.integrator]
@@ -66,6 +91,14 @@ def load_model(config: PlantConfig) -> mujoco.MjModel:
     m.actuator_actrange[act] = (-config.rudder_limit_rad, config.rudder_limit_rad)
     m.geom_pos[m.geom("seabed").id, 2] = -config.seabed_depth_m
     return m
+
+
+def load_model(config: PlantConfig) -> mujoco.MjModel:
+    """The hull model with the config's timestep, integrator, servo limits and seabed depth
+    (:func:`configure_model`): a copy of the hull compiled once per process
+    (:func:`compiled_mjcf`), so it can be called while plants are active, from any thread.
+    """
+    return configure_model(compiled_mjcf(str(mjcf_path())), config)
 
 
 @dataclass(frozen=True)
@@ -155,8 +188,11 @@ class Plant:
     ...     plant.step(0.1, n_steps=250)
     ...     m = plant.measurement()
 
-    ``step`` and ``measurement`` are only valid inside the ``with`` block, during which this
-    plant owns MuJoCo's (process-global) control callback and ``data.qfrc_applied``.
+    ``step`` and ``measurement`` are only valid inside the ``with`` block, during which
+    MuJoCo's (process-global) control callback serves this plant's MjData and the plant owns
+    ``data.qfrc_applied``.  Any number of plants can be active at once and stepped
+    interleaved, or each from a thread of its own (in parallel with the compiled callback);
+    one plant must not be used from two threads at once (:mod:`odrc.plant.hydro`).
     """
 
     def __init__(self, config: PlantConfig) -> None:
@@ -213,9 +249,11 @@ class Plant:
         d.qvel[0:6] = (cy * bx - sy * by + cn, sy * bx + cy * by - ce, 0.0, 0.0, 0.0, -c.r0_rad_s)
 
     def __enter__(self) -> "Plant":
-        hy = self._hydro
-        self._cm = installed(hy.callback, owner=self, activate=hy.activate, deactivate=hy.deactivate)
-        self._cm.__enter__()
+        if self._cm is not None:
+            raise PlantBusyError(f"{self!r} is already active: a plant can be inside one `with` block at a time")
+        cm = installed(self._hydro, owner=self)
+        cm.__enter__()
+        self._cm = cm
         try:
             mujoco.mj_forward(self._model, self._data)
         except BaseException:

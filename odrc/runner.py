@@ -222,5 +222,5 @@ def summary_table(result: RunResult) -> str:
         val = m.get(key)
         text = "n/a" if val is None else f"{val * scale:.4g}"
         lines.append(f"  {label:<24} {text:>10} {unit}")
-    lines.append(f"  output: {result.out_dir}")
+    lines.append(f"  output: {result.out_dir if result.out_dir is not None else '(in memory, no files)'}")
     return "\n".join(lines)

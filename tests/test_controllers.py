@@ -144,6 +144,10 @@ def test_reference_schedule():
     ref = HeadingReference([(0.0, 0.1), (10.0, 0.5), (20.0, -0.2)])
     assert [ref(t) for t in (-1.0, 0.0, 9.99, 10.0, 15.0, 25.0)] == [0.1, 0.1, 0.1, 0.5, 0.5, -0.2]
     assert HeadingReference.constant(0.3)(1e6) == 0.3
+    # a clock that sums 4 ms steps reads 9.99999999999 s at 10 s: the step is taken on time
+    clock = sum([0.004] * 2500)
+    assert clock < 10.0 and ref(clock) == 0.5
+    assert ref(10.0 - 1e-6) == 0.1          # a microsecond early is before the step
     for bad in ([], [(1.0, 0.0), (0.0, 1.0)], [(0.0, math.nan)], "north"):
         with pytest.raises(ConfigError):
             HeadingReference(bad)

@@ -25,6 +25,14 @@ def ssa(angle_rad: float) -> float:
     return math.pi if a <= -math.pi else a
 
 
+#: A step at t_i is taken from t_i - STEP_TIME_TOLERANCE_S on (s): half a microsecond, the
+#: resolution of MAVLink's time_usec.  MuJoCo's clock is a running sum of the physics step,
+#: so at the 10 s exchange it reads 9.99999999999 s; without the tolerance the step would be
+#: taken one control period late in process, and on time by a pilot that reads the link's
+#: whole microseconds.
+STEP_TIME_TOLERANCE_S = 5e-7
+
+
 class HeadingReference:
     """A piecewise-constant heading reference psi_ref(t) (rad).
 
@@ -33,7 +41,8 @@ class HeadingReference:
     steps : sequence of (t_i, psi_i)
         From time ``t_i`` (s) on, the reference is ``psi_i`` (rad), until the next step.
         Times must be finite and non-decreasing.  Before ``t_0`` the reference is
-        ``psi_0`` (so a single pair is a constant reference).
+        ``psi_0`` (so a single pair is a constant reference).  A step is taken from
+        ``t_i - STEP_TIME_TOLERANCE_S`` on, so a clock that sums its steps takes it on time.
 
     Examples
     --------
@@ -67,8 +76,8 @@ class HeadingReference:
         return list(zip(self._t.tolist(), self._psi.tolist()))
 
     def __call__(self, t: float) -> float:
-        """psi_ref(t) in rad; right-continuous at the step times."""
-        i = int(np.searchsorted(self._t, t, side="right")) - 1
+        """psi_ref(t) in rad; right-continuous at the step times (within STEP_TIME_TOLERANCE_S)."""
+        i = int(np.searchsorted(self._t, t + STEP_TIME_TOLERANCE_S, side="right")) - 1
         return float(self._psi[max(i, 0)])
 
     def __repr__(self) -> str:

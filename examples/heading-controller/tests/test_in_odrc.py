@@ -97,16 +97,13 @@ def test_view_screenshot(tmp_path):
 
 
 def test_over_mavlink_the_heading_trace_is_the_in_process_one(tmp_path):
-    """In the 6-DOF moderate sea (waves, current): the trace within 1e-6 rad.  (heading-steps is
-    not used: there a reference step is seen one control period apart by the two, for the shipped
-    controllers too, because MuJoCo's accumulated clock reads 9.99999999999 s at the 10 s
-    exchange while the link carries whole microseconds; docs/your-controller.md.)"""
+    """Through heading-steps' reference steps, in its 6-DOF sea: the trace within 1e-6 rad."""
     from hil.cli import run_mavlink
     from odrc.recorder import read_log
     from odrc.runner import run_scenario
     from odrc.scenario import load_scenario
 
-    sc = load_scenario("moderate")
+    sc = load_scenario("heading-steps")
     inproc = run_scenario(sc, controller=NAME, duration_s=60.0, seed=1, out_dir=tmp_path / "inproc", plots=False,
                           progress=False)
     over = run_mavlink(sc, state="truth", controller=NAME, duration_s=60.0, seed=1, out_dir=tmp_path / "mavlink",

@@ -294,3 +294,19 @@ def test_simulate_refuses_bad_input_with_one_line(kwargs, expected):
     with pytest.raises(ConfigError) as info:
         odrc.simulate(args.pop("scenario"), args.pop("controller"), **args)
     assert expected in str(info.value) and "\n" not in str(info.value)
+
+
+@pytest.mark.parametrize("argv", [
+    ["compare", "--scenarios", "paper", "--controllers", "lqr,nosuchmodule:Ctrl", "--duration", "1"],
+    ["regress", "--scenarios", "paper", "--controllers", "nosuchmodule:Ctrl", "--baselines", "bl", "--update"],
+    ["sweep", "--hs", "1", "--controllers", "nosuchmodule:Ctrl", "--duration", "1", "--out", "s.csv"],
+    ["view", "--controller", "nosuchmodule:Ctrl", "--screenshot", "v.png"],
+    ["autopilot", "--controller", "nosuchmodule:Ctrl", "--connect-timeout", "1"],
+    ["run", "--controller", "mavlink", "--autopilot-controller", "nosuchmodule:Ctrl", "--duration", "1"],
+])
+def test_every_command_refuses_a_plug_in_that_does_not_import_before_it_runs(plugdir, in_process, argv):
+    out = in_process(*argv)
+    assert out.returncode == 2, out.stderr
+    assert one_error_line(out) == ("odrc: error: controller = 'nosuchmodule:Ctrl': module 'nosuchmodule' does not "
+                                   "import (ModuleNotFoundError: No module named 'nosuchmodule')")
+    assert sorted(p.name for p in plugdir.iterdir() if p.name != "__pycache__") == ["myplug.py"]

@@ -38,13 +38,39 @@ def parse_list(option: str, text: str, accepted: Iterable[str] | None = None) ->
     return items
 
 
-def check_controllers(controllers: Iterable[str]) -> None:
-    """Import each in-process controller (a plug-in's module, ``MODULE:ATTR``) before any run
-    starts: one that does not load, or is not a controller, is refused with one line."""
+def check_controllers(controllers: Iterable[str], scenarios: Iterable[Any] = ()) -> None:
+    """Before any run starts, refuse with one line a plug-in that does not load or is not a
+    controller (``MODULE:ATTR``, an entry point); and, on each of ``scenarios`` (loaded
+    :class:`~odrc.scenario.Scenario` objects), one whose ``[controller]`` options it does not
+    take or whose builder raises: it is built once on the scenario's design, as a run would."""
     from .controllers.factory import loaded_spec
 
+    scenarios = list(scenarios)
     for name in controllers:
-        loaded_spec(name)
+        spec = loaded_spec(name)
+        if spec.origin == "shipped":
+            continue                  # the registry's own builders: checked by their tests
+        for sc in scenarios:
+            _trial_build(spec, sc)
+
+
+def _trial_build(spec: Any, sc: Any) -> None:
+    """Build ``spec``'s controller as a run of ``sc`` would (options, design, reference)."""
+    import math
+
+    import numpy as np
+
+    from .controllers import make_controller
+    from .controllers.heading_reference import HeadingReference
+    from .runner import heading_reference
+    from .scenario_objects import build_design
+
+    design = build_design(sc)
+    rudder = sc.sections["rudder"]
+    make_controller(spec, design, dt=sc.sections["plant"]["control_dt_s"],
+                    reference=HeadingReference(heading_reference(sc)), wave_state=lambda: np.zeros(design.F.shape[0]),
+                    rudder_limit_rad=math.radians(rudder["limit_deg"]),
+                    rudder_rate_rad_s=math.radians(rudder["rate_deg_s"]), **sc.controller_options(spec.name))
 
 
 def check_duration(option: str, seconds: float | None) -> float | None:

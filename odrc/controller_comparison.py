@@ -12,8 +12,9 @@ import tempfile
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
+from .controllers.registry import file_stem
 from .errors import ConfigError
-from .scenario import load_scenario
+from .scenario import Scenario, load_scenario
 
 #: Columns of the table: metric key, header, scale to the displayed unit.
 COLUMNS = (("rms_psi_e", "rms psi_e (deg)", 180 / math.pi), ("max_abs_psi_e", "max abs psi_e (deg)", 180 / math.pi),
@@ -21,7 +22,7 @@ COLUMNS = (("rms_psi_e", "rms psi_e (deg)", 180 / math.pi), ("max_abs_psi_e", "m
            ("J", "J (16)", 1.0))
 
 
-def compare(scenarios: Sequence[str], controllers: Sequence[str], *, duration_s: float | None, seed: int,
+def compare(scenarios: Sequence[Any], controllers: Sequence[str], *, duration_s: float | None, seed: int,
             out_dir: str | Path | None = None,
             runners: Mapping[str, Callable[..., Any]] | None = None) -> list[dict]:
     """Run every scenario under every controller; returns one dict of metrics per run.
@@ -37,10 +38,10 @@ def compare(scenarios: Sequence[str], controllers: Sequence[str], *, duration_s:
     base = Path(out_dir) if out_dir else Path(tempfile.mkdtemp(prefix="odrc-compare-"))
     rows = []
     for name in scenarios:
-        sc = load_scenario(name)
+        sc = name if isinstance(name, Scenario) else load_scenario(name)
         for ctrl in controllers:
             res = run_one(sc, ctrl, (runners or {}).get(ctrl), duration_s=duration_s, seed=seed,
-                          out_dir=base / f"{sc.name}-{ctrl}")
+                          out_dir=base / f"{sc.name}-{file_stem(ctrl)}")
             rows.append({"scenario": sc.name, "controller": ctrl, "status": res.status, **res.metrics})
     return rows
 

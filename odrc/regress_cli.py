@@ -135,7 +135,8 @@ def _regress(args: argparse.Namespace) -> int:
                           f"(run from the repository root, or odrc regress --update to create it)")
     cases = select_cases(base_dir, scens, ctrls, update=args.update, runners=getattr(args, "runners", None))
     runners = getattr(args, "runners", None) or {}
-    check_controllers(sorted({c.controller for c in cases if c.controller not in runners}))
+    for name in sorted({c.controller for c in cases if c.controller not in runners}):
+        check_controllers([name], [c.scenario for c in cases if c.controller == name])
     if not cases:
         raise ConfigError(f"--baselines = {args.baselines!r}: no baseline files (<scenario>__<controller>.json) "
                           f"match; expected some, or the same command with --update to write them")
@@ -206,10 +207,10 @@ def _sweep(args: argparse.Namespace) -> int:
     sc = load_scenario(args.scenario)
     workers = _positive_workers(args.workers)
     ctrls = parse_list("--controllers", args.controllers)
-    check_controllers(c for c in ctrls if c not in (getattr(args, "runners", None) or {}))
     grid = grid_from_options(sc, controllers=ctrls, duration_s=args.duration, hs=args.hs, wave_dir=args.wave_dir,
                              current=args.current, current_dir=args.current_dir, seeds=args.seeds,
                              seed_base=args.seed_base, external=tuple(getattr(args, "runners", None) or ()))
+    check_controllers([c for c in ctrls if c not in (getattr(args, "runners", None) or {})], [sc])
     if args.retry_errors and not args.resume:
         raise ConfigError("--retry-errors: expected together with --resume")
     if args.resume and args.overwrite:

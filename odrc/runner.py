@@ -16,7 +16,10 @@ from typing import Any, TextIO
 
 from threadpoolctl import threadpool_limits
 
-from .errors import ConfigError, OdrcError
+from .controllers.base import ControllerError, checked_command
+from .controllers.registry import file_stem
+from .errors import ConfigError
+from .metrics import TRACKING_KEYS
 from .run_loop import Cadence, RunResult, RunSetup, run_loop
 from .scenario import Scenario
 from .scenario_objects import build_design, build_plant_config, build_sea, exosystem_state_of, run_seeds
@@ -62,11 +65,6 @@ def prepare_run(sc: Scenario, *, seed: int | None = None, duration_s: float | No
                     HeadingReference(heading_reference(sc)))
 
 
-class ControllerError(OdrcError, RuntimeError):
-    """An in-process controller raised, or returned a command that is not a finite number:
-    the run ends with status ``error`` and this message, its log and metrics kept."""
-
-
 class ControllerSource:
     """The rudder from an in-process controller (:func:`odrc.controllers.make_controller`).
 
@@ -107,15 +105,7 @@ class ControllerSource:
     def exchange(self, meas: Any, k: int, last: bool) -> float:
         if last:
             return float(meas.rudder_cmd)
-        try:
-            u = float(self.ctrl.update(meas.t, meas))
-        except Exception as exc:  # noqa: BLE001 - a user's controller may raise anything
-            raise ControllerError(f"controller {self.name!r} raised at t = {meas.t:.3f} s: "
-                                  f"{type(exc).__name__}: {exc}") from exc
-        if not math.isfinite(u):
-            raise ControllerError(f"controller {self.name!r} returned rudder command {u!r} at t = {meas.t:.3f} s: "
-                                  "expected a finite number (rad)")
-        return u
+        return checked_command(self.ctrl, meas.t, meas, self.name)
 
     def row(self, meas: Any) -> tuple[float, dict[str, float]]:
         return self.reference(meas.t), {"psi_i_ctrl": getattr(self.ctrl, "psi_I", float("nan"))}
@@ -170,7 +160,7 @@ def run_scenario(sc: Scenario, *, controller: Any = None, duration_s: float | No
     if in_memory:
         out = None
     else:
-        out = Path(out_dir) if out_dir is not None else default_out_dir(sc, _file_name(name))
+        out = Path(out_dir) if out_dir is not None else default_out_dir(sc, file_stem(name))
     # The loop's matrices are 4x4 to 20x20: BLAS threads only add overhead (25 % here) and
     # oversubscribe the cores when sweeps run one process per core.
     with threadpool_limits(limits=1, user_api="blas"):
@@ -188,16 +178,28 @@ def controller_source(sc: Scenario, controller: Any = None, options: dict | None
     return source
 
 
-def _file_name(name: str) -> str:
-    """``name`` as a piece of a folder name (``MODULE:ATTR`` holds a ':')."""
-    return "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
+
+#: Entries of ``metrics.json`` that the run itself writes: a controller's ``metrics()`` may not
+#: replace them (its own entry of such a name is written as ``controller_<name>``).
+RUN_METRIC_KEYS = frozenset(TRACKING_KEYS) | {
+    "status", "message", "rows", "physics_dt_s", "sim_s", "wall_s", "steps", "control_dt_s", "rtf", "scenario",
+    "controller", "seed", "rudder_clipped_steps", "startup_wall_s"}
 
 
 def _controller_stats(ctrl: Any) -> dict:
     """The controller's own ``metrics.json`` entries (its ``metrics()``; e.g. the replan
-    statistics of receding-horizon ODRC), none for a controller without them."""
+    statistics of receding-horizon ODRC), none for a controller without them.  A name the
+    run writes itself is prefixed ``controller_``; a ``metrics()`` that raises or returns no
+    mapping is reported as ``controller_metrics_error``, the run's own metrics kept."""
     metrics = getattr(ctrl, "metrics", None)
-    return dict(metrics()) if callable(metrics) else {}
+    if not callable(metrics):
+        return {}
+    try:
+        values = dict(metrics())
+    except Exception as exc:  # noqa: BLE001 - a user's controller may raise anything
+        first = (str(exc).strip().splitlines() or [""])[0]
+        return {"controller_metrics_error": f"metrics() raised {type(exc).__name__}: {first}"}
+    return {(f"controller_{k}" if k in RUN_METRIC_KEYS else str(k)): v for k, v in values.items()}
 
 
 SUMMARY_ROWS = (("rms_psi_e", "rms heading error", "deg", 180 / math.pi),

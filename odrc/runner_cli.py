@@ -90,13 +90,15 @@ def _run(args: argparse.Namespace) -> int:
 
 def _compare(args: argparse.Namespace) -> int:
     from .controller_comparison import compare, format_table
+    from .scenario import load_scenario
 
     runners = getattr(args, "runners", None) or {}
     accepted = IN_PROCESS_NAMES + tuple(n for n in runners if n not in IN_PROCESS_NAMES)
     controllers = parse_list("--controllers", args.controllers, accepted)
     check_duration("--duration", args.duration)
-    check_controllers(c for c in controllers if c not in runners)
-    rows = compare(parse_list("--scenarios", args.scenarios), controllers,
+    scenarios = [load_scenario(s) for s in parse_list("--scenarios", args.scenarios)]
+    check_controllers([c for c in controllers if c not in runners], scenarios)
+    rows = compare(scenarios, controllers,
                    duration_s=args.duration, seed=args.seed, out_dir=args.out, runners=runners)
     print(format_table(rows, markdown=args.markdown))
     return 0

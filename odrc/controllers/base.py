@@ -30,7 +30,7 @@ from typing import Any, Callable, Mapping, Protocol, runtime_checkable
 
 import numpy as np
 
-from ..errors import ConfigError, check_range
+from ..errors import ConfigError, OdrcError, check_range
 from .heading_reference import as_reference, ssa
 
 #: Default rudder limit (rad): 35 deg, the usual mechanical stop of a spade rudder.
@@ -58,6 +58,34 @@ class Controller(Protocol):
 
     def update(self, t: float, meas: Any) -> float:
         """Rudder command (rad) for time ``t`` (s) from measurement ``meas``."""
+
+
+class ControllerError(OdrcError, RuntimeError):
+    """A controller raised, or returned a command that is not a finite number: the run ends
+    with status ``error`` and this message (in process and in our MAVLink autopilot alike)."""
+
+
+def _first_line(exc: BaseException) -> str:
+    lines = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {lines[0]}" if lines and lines[0] else type(exc).__name__
+
+
+def checked_command(ctrl: Any, t: float, meas: Any, name: str) -> float:
+    """``ctrl.update(t, meas)`` as a finite float (rad), or :class:`ControllerError` naming
+    the controller, the time and what went wrong (one line)."""
+    try:
+        u = ctrl.update(t, meas)
+    except Exception as exc:  # noqa: BLE001 - a user's controller may raise anything
+        raise ControllerError(f"controller {name!r} raised at t = {float(t):.3f} s: {_first_line(exc)}") from exc
+    if isinstance(u, (bool, np.bool_)) or not isinstance(u, (int, float, np.integer, np.floating)) \
+            and not (isinstance(u, np.ndarray) and u.size == 1):
+        raise ControllerError(f"controller {name!r} returned {type(u).__name__} {u!r:.40} at t = {float(t):.3f} s: "
+                              "expected a finite number (rad)")
+    u = float(u)
+    if not math.isfinite(u):
+        raise ControllerError(f"controller {name!r} returned rudder command {u!r} at t = {float(t):.3f} s: "
+                              "expected a finite number (rad)")
+    return u
 
 
 def check_rudder_limit(value: float) -> float:

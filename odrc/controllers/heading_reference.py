@@ -25,12 +25,20 @@ def ssa(angle_rad: float) -> float:
     return math.pi if a <= -math.pi else a
 
 
-#: A step at t_i is taken from t_i - STEP_TIME_TOLERANCE_S on (s): half a microsecond, the
-#: resolution of MAVLink's time_usec.  MuJoCo's clock is a running sum of the physics step,
-#: so at the 10 s exchange it reads 9.99999999999 s; without the tolerance the step would be
-#: taken one control period late in process, and on time by a pilot that reads the link's
-#: whole microseconds.
-STEP_TIME_TOLERANCE_S = 5e-7
+#: An event scheduled at t_i (a reference step, a manoeuvre's start) happens from
+#: t_i - EVENT_TIME_TOLERANCE_S on (s): half a microsecond, the resolution of MAVLink's
+#: time_usec.  MuJoCo's clock is a running sum of the physics step, so at the 10 s exchange it
+#: reads 9.99999999999 s; without the tolerance the event would come one control period late in
+#: process, and on time for a pilot that reads the link's whole microseconds.
+EVENT_TIME_TOLERANCE_S = 5e-7
+#: (the name the reference schedule documents)
+STEP_TIME_TOLERANCE_S = EVENT_TIME_TOLERANCE_S
+
+
+def reached(t: float, t_event: float) -> bool:
+    """Whether the time ``t`` (s) has reached the event time ``t_event`` (s), within
+    :data:`EVENT_TIME_TOLERANCE_S`."""
+    return float(t) + EVENT_TIME_TOLERANCE_S >= t_event
 
 
 class HeadingReference:
@@ -77,7 +85,7 @@ class HeadingReference:
 
     def __call__(self, t: float) -> float:
         """psi_ref(t) in rad; right-continuous at the step times (within STEP_TIME_TOLERANCE_S)."""
-        i = int(np.searchsorted(self._t, t + STEP_TIME_TOLERANCE_S, side="right")) - 1
+        i = int(np.searchsorted(self._t, t + EVENT_TIME_TOLERANCE_S, side="right")) - 1
         return float(self._psi[max(i, 0)])
 
     def __repr__(self) -> str:

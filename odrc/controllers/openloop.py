@@ -11,7 +11,7 @@ from typing import Any
 
 from ..errors import ConfigError, check_range
 from .base import DEFAULT_RUDDER_LIMIT_RAD, check_rudder_limit, check_time, clip
-from .heading_reference import ssa
+from .heading_reference import reached, ssa
 
 
 class RudderStep:
@@ -28,7 +28,7 @@ class RudderStep:
         """Stateless; nothing to forget."""
 
     def update(self, t: float, meas: Any) -> float:
-        return clip(self.angle_rad, self.rudder_limit_rad) if float(t) >= self.t_start else 0.0
+        return clip(self.angle_rad, self.rudder_limit_rad) if reached(t, self.t_start) else 0.0
 
 
 @dataclass(frozen=True)
@@ -100,7 +100,7 @@ class ZigZag:
     def update(self, t: float, meas: Any) -> float:
         t = check_time(self.name, t, self._t)
         self._t = t
-        if t < self.t_start:
+        if not reached(t, self.t_start):
             return 0.0
         psi = float(meas.psi)
         if self._psi0 is None:

@@ -218,6 +218,12 @@ def spec_of(name: str, accepted: tuple[str, ...] = CONTROLLER_NAMES) -> Controll
     return spec_of_import_path(name)
 
 
+def file_stem(name: str) -> str:
+    """A controller name as a piece of a file or folder name: ``MODULE:ATTR``'s ':' (which
+    Windows refuses) and any other character but letters, digits, '-', '_' and '.' become '_'."""
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
+
+
 def is_manoeuvre(name: str) -> bool:
     """Whether ``name`` is a registered open-loop manoeuvre."""
     spec = REGISTRY.get(name)

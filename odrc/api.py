@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import ConfigError
+from .errors import ConfigError, check_range
 
 __all__ = ["Simulation", "simulate"]
 
@@ -98,6 +98,8 @@ def simulate(scenario: Any, controller: Any = None, *, duration_s: float | None 
     from .scenario import Scenario, load_scenario
 
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    if duration_s is not None:
+        check_range("duration_s", duration_s, 0.0, None, low_open=True)
     if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0):
         raise ConfigError(f"seed = {seed!r}: expected an integer >= 0")
     in_memory = out_dir is None

@@ -174,7 +174,9 @@ def controller_source(sc: Scenario, controller: Any = None, options: dict | None
     ``options`` (default the scenario's ``[controller]`` options for it).  Raises
     :class:`ConfigError` for a plug-in that does not import or is not a controller."""
     source = ControllerSource(sc.sections["run"]["controller"] if controller is None else controller)
-    source.options = dict(sc.controller_options(source.name) if options is None else options)
+    if options is None:    # a Python object is named by its class or .name: no table is its
+        options = {} if source.spec.origin == "object" else sc.controller_options(source.name)
+    source.options = dict(options)
     return source
 
 

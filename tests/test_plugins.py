@@ -61,6 +61,18 @@ PLUGIN = textwrap.dedent('''
     class AlwaysHard(Proportional):
         def update(self, t, meas):
             return 10.0                 # far beyond any rudder limit
+
+    class ReturnsNone(Proportional):
+        def update(self, t, meas):
+            return None
+
+    class ClaimsJ(Proportional):
+        def metrics(self):
+            return {"J": 0.0, "status": "completed", "mine": 1}
+
+    class MetricsRaise(Proportional):
+        def metrics(self):
+            raise KeyError("oops")
 ''')
 
 
@@ -285,7 +297,7 @@ def test_simulate_with_out_dir_writes_what_odrc_run_writes(tmp_path):
     ({"controller": "px4"}, "controller = 'px4': expected one of odrc"),
     ({"controller": 42}, "controller = 'int': int object has no update()/reset() and is not callable"),
     ({"seed": -1}, "seed = -1: expected an integer >= 0"),
-    ({"duration_s": 0.0}, "duration = 0.0: expected a number of seconds > 0"),
+    ({"duration_s": 0.0}, "duration_s = 0.0: expected a number in (0, inf)"),
 ])
 def test_simulate_refuses_bad_input_with_one_line(kwargs, expected):
     import odrc
@@ -310,3 +322,85 @@ def test_every_command_refuses_a_plug_in_that_does_not_import_before_it_runs(plu
     assert one_error_line(out) == ("odrc: error: controller = 'nosuchmodule:Ctrl': module 'nosuchmodule' does not "
                                    "import (ModuleNotFoundError: No module named 'nosuchmodule')")
     assert sorted(p.name for p in plugdir.iterdir() if p.name != "__pycache__") == ["myplug.py"]
+
+
+def test_a_controller_returning_a_non_number_ends_the_run_with_one_line(plugdir, in_process):
+    out = in_process("run", "--scenario", "paper", "--controller", "myplug:ReturnsNone", "--duration", "1",
+                     "--out", "run", "--no-plots", "--quiet")
+    assert out.returncode == 1
+    m = json.loads((plugdir / "run" / "metrics.json").read_text())
+    assert m["status"] == "error"
+    assert m["message"] == ("controller 'myplug:ReturnsNone' returned NoneType None at t = 0.000 s: expected a "
+                            "finite number (rad)")
+
+
+def test_a_controllers_metrics_cannot_replace_the_runs_own(plugdir, in_process):
+    out = in_process("run", "--scenario", "paper", "--controller", "myplug:ClaimsJ", "--duration", "2", "--out",
+                     "run", "--no-plots", "--quiet")
+    assert out.returncode == 0, out.stderr
+    m = json.loads((plugdir / "run" / "metrics.json").read_text())
+    assert m["J"] > 0 and m["controller_J"] == 0.0 and m["controller_status"] == "completed" and m["mine"] == 1
+    out = in_process("run", "--scenario", "paper", "--controller", "myplug:MetricsRaise", "--duration", "2",
+                     "--out", "run2", "--no-plots", "--quiet")
+    assert out.returncode == 0, out.stderr
+    m = json.loads((plugdir / "run2" / "metrics.json").read_text())
+    assert m["status"] == "completed" and m["controller_metrics_error"] == "metrics() raised KeyError: 'oops'"
+
+
+@pytest.mark.parametrize("argv", [
+    ["compare", "--scenarios", "s.toml", "--controllers", "lqr,{ctrl}", "--duration", "1"],
+    ["regress", "--scenarios", "s.toml", "--controllers", "{ctrl}", "--baselines", "bl", "--update"],
+    ["sweep", "--scenario", "s.toml", "--hs", "1", "--controllers", "{ctrl}", "--duration", "1", "--out", "s.csv"],
+])
+@pytest.mark.parametrize("ctrl, table, expected", [
+    ("myplug:Proportional", "gian = 3.0", "myplug:Proportional.gian = 3.0: unknown option; accepted: gain, bias_rad"),
+    ("myplug:raising_builder", "", "controller = 'myplug:raising_builder': raising_builder(...) raised RuntimeError: "
+                                   "the builder broke"),
+])
+def test_batch_commands_refuse_bad_options_and_raising_builders_before_any_run(plugdir, in_process, argv, ctrl,
+                                                                              table, expected):
+    (plugdir / "s.toml").write_text(f'name = "s"\n[run]\ncontroller = "{ctrl}"\n[controller]\n{table}\n')
+    out = in_process(*[a.format(ctrl=ctrl) for a in argv])
+    assert out.returncode == 2, out.stderr
+    assert one_error_line(out) == f"odrc: error: {expected}"
+    assert sorted(p.name for p in plugdir.iterdir() if p.name != "__pycache__") == ["myplug.py", "s.toml"]
+
+
+def test_a_protocol_subclass_without_init_takes_no_options(plugdir, in_process):
+    from odrc.controllers import Controller
+    from odrc.controllers.plugins import spec_of_object
+
+    class Zero(Controller):
+        name = "zero"
+
+        def reset(self):
+            pass
+
+        def update(self, t, meas):
+            return 0.0
+
+    spec = spec_of_object("zero", Zero, origin="object")
+    assert spec.options == ()
+    with pytest.raises(ConfigError, match=r"^zero.gain = 1: unknown option; accepted: \(none\)$"):
+        spec.build("zero", None, dt=0.04, reference=0.0, wave_state=None, rudder_limit_rad=0.6, gain=1)
+
+
+def test_the_frozen_contract_is_what_the_docs_say():
+    """What a plug-in is given and reads: changing any of it breaks users' controllers."""
+    import dataclasses
+
+    from odrc.controllers import GIVEN_ARGUMENTS
+    from odrc.design import OdrcDesign
+    from odrc.plant import Measurement
+
+    assert GIVEN_ARGUMENTS == ("name", "design", "dt", "reference", "wave_state", "rudder_limit_rad",
+                               "rudder_rate_rad_s")
+    design_fields = {f.name for f in dataclasses.fields(OdrcDesign)}
+    assert {"model", "Q", "R", "F", "H", "P", "Pbar", "K", "Kw", "L", "D"} <= design_fields
+    assert all(hasattr(OdrcDesign, p) for p in ("E", "disturbance_input"))
+    meas_fields = {f.name for f in dataclasses.fields(Measurement)}
+    assert {"t", "psi", "psi_unwrapped", "r", "v", "u", "rudder", "rudder_cmd", "v_dot", "r_dot", "x", "y", "z",
+            "roll", "pitch", "p", "q", "w", "gyro", "accel", "mag"} <= meas_fields
+    page = (Path(__file__).resolve().parents[1] / "docs" / "your-controller.md").read_text()
+    for name in GIVEN_ARGUMENTS:
+        assert f"| `{name}` |" in page, name

@@ -134,7 +134,17 @@ def _signature(factory: Callable, name: str) -> tuple[tuple[str, ...], tuple[str
     return tuple(given), tuple(options), tuple(required), var_kw
 
 
-def spec_of_object(name: str, obj: Any, *, origin: str, package: str = "", description: str | None = None):
+def _takes_nothing(factory: Callable) -> bool:
+    """A class whose ``__init__`` is object's, or the placeholder that ``typing.Protocol``
+    gives a subclass of :class:`~odrc.controllers.base.Controller` without one."""
+    if not isinstance(factory, type):
+        return False
+    init = factory.__init__
+    return init is object.__init__ or getattr(init, "__name__", "") == "_no_init_or_replace_init"
+
+
+def spec_of_object(name: str, obj: Any, *, origin: str, package: str = "",
+                   description: str | None = None) -> ControllerSpec:
     """The :class:`~odrc.controllers.spec.ControllerSpec` of a class, builder or instance.
 
     Raises
@@ -157,7 +167,7 @@ def spec_of_object(name: str, obj: Any, *, origin: str, package: str = "", descr
     else:
         raise ConfigError(f"controller = {name!r}: {type(obj).__name__} object has no update()/reset() and is not "
                           "callable; expected a Controller class, a builder or a Controller object")
-    if factory is None:
+    if factory is None or _takes_nothing(factory):
         given, options, required, var_kw = (), (), (), False
     else:
         given, options, required, var_kw = _signature(factory, name)
@@ -197,7 +207,7 @@ def spec_of_object(name: str, obj: Any, *, origin: str, package: str = "", descr
 
 
 @functools.lru_cache(maxsize=None)
-def spec_of_import_path(path: str):
+def spec_of_import_path(path: str) -> ControllerSpec:
     """The spec of ``MODULE:ATTR`` (imported once per process)."""
     obj = import_object(path)
     module = path.split(":", 1)[0]
@@ -250,7 +260,7 @@ def entry_point_specs(taken: set[str]) -> tuple[dict, list[str]]:
 
 
 @functools.lru_cache(maxsize=None)
-def loaded_entry_point_spec(name: str, value: str, package: str):
+def loaded_entry_point_spec(name: str, value: str, package: str) -> ControllerSpec:
     """The spec of an entry point's object, once it is imported."""
     ep = importlib.metadata.EntryPoint(name, value, ENTRY_POINT_GROUP)
     try:

@@ -49,7 +49,7 @@ def identify(name: str, folder: Path) -> tuple[float, float]:
 
 
 def fly(boat_file: Path, folder: Path):
-    import hil.firmware as fw
+    import hil.ardupilot_firmware as fw
     from hil.ardupilot_source import run_ardupilot
     from odrc.scenario import load_scenario
 
@@ -106,7 +106,7 @@ def plot_step_responses(results: dict, title: str, path: str, bands, band_deg: f
 
 
 def main() -> None:
-    from hil.firmware import BOAT_PARAMS
+    from hil.ardupilot_firmware import BOAT_PARAMS
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--figure", default=None, help="write the before/after figure here (PNG)")

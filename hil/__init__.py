@@ -18,9 +18,12 @@ Modules
                    (``odrc run --controller px4``)
 ``hil.ardupilot_json``  ArduPilot's SITL JSON backend (servo packets in, state out, lockstep)
 ``hil.ardupilot_gcs``   the GUIDED client of ArduPilot (arm, heading targets)
-``hil.firmware``, ``hil.ardupilot_source``  ArduPilot Rover SITL as a child process, and as a
+``hil.ardupilot_firmware``, ``hil.ardupilot_source``  ArduPilot Rover SITL as a child process, and as a
                    rudder source (``odrc run --controller ardupilot``, ``odrc hil --protocol
                    ardupilot-json``)
-``hil.child_process``  what both firmware launchers share: instance locks, the process group,
+``hil.child_process``  what every child process shares: instance locks, the process group,
                    exit reason, stop
+``hil.firmware_source``  one rudder source for a child in the loop (life, CPU pinning, warm-up,
+                   exit reason, metrics, ``lockstep_faults``) and ``run_source``
+``hil.autopilot_source``  our autopilot as a child behind the bridge (``odrc run --controller mavlink``)
 """

@@ -1,7 +1,7 @@
 """The MAVLink client that takes ArduPilot Rover SITL from boot to steering a heading.
 
 ArduPilot's SERIAL0 connects out to our TCP listener (``--serial0
-tcpclient:127.0.0.1:PORT``, :mod:`hil.firmware`); everything here is driven by the run
+tcpclient:127.0.0.1:PORT``, :mod:`hil.ardupilot_firmware`); everything here is driven by the run
 loop's *simulated* time: :meth:`ArduPilotGcs.update` is called with ``t_sim`` (for example
 once per lockstep frame), reads what has arrived without blocking, advances the phases and
 sends what is due.  No threads, no wall-clock timers (ArduPilot's own timeouts run on the
@@ -45,7 +45,6 @@ from odrc.errors import ConfigError, check_range
 from .link import LinkClosed, LinkStats, MavlinkLink, TlogWriter
 
 ROVER_MODE_GUIDED = 15
-ROVER_MODE_HOLD = 4
 #: SET_ATTITUDE_TARGET.type_mask: ignore roll, pitch and yaw rate (use the quaternion and thrust).
 ATT_IGNORE_BODY_RATES = 0b111
 PHASES = ("wait_ekf", "set_mode", "arm", "steer")
@@ -99,7 +98,7 @@ def yaw_quaternion(psi_rad: float) -> list[float]:
 class ArduPilotGcs:
     """Boot-to-GUIDED client of ArduPilot Rover (module docstring).
 
-    Use: :meth:`open` -> port (pass it to :class:`hil.firmware.ArduRover`), start the firmware,
+    Use: :meth:`open` -> port (pass it to :class:`hil.ardupilot_firmware.ArduRover`), start the firmware,
     :meth:`accept`, then :meth:`update` with the simulated time from the run loop;
     :meth:`set_heading` at any time; :meth:`close`.
     """

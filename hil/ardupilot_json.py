@@ -57,7 +57,7 @@ those frames; the very first packet carries the compiled default 1200 Hz before 
 parameters load).  ArduPilot's SITL takes its frame time from the timestamps we send
 (``adjust_frame_time(1 / deltat)``, measured: with ``--rate`` 50, 125 or 250 its packets
 say 250 Hz once we step 4 ms per frame), so in effect *we* choose the frame rate:
-physics rate / ``steps_per_frame``; :class:`hil.firmware.ArduRover` passes the same
+physics rate / ``steps_per_frame``; :class:`hil.ardupilot_firmware.ArduRover` passes the same
 value as ``--rate``.
 
 Clock.  ``timestamp = plant time + offset`` and ``position = plant position + offset``;

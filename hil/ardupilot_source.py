@@ -24,10 +24,8 @@ udp:127.0.0.1:9002 by default (``odrc hil --protocol ardupilot-json``).
 
 from __future__ import annotations
 
-import contextlib
 import math
 import sys
-import time
 from pathlib import Path
 from typing import Any, Callable, TextIO
 
@@ -35,9 +33,9 @@ from odrc.errors import ConfigError
 
 from .ardupilot_gcs import ArduPilotGcs, GcsConfig
 from .ardupilot_json import ArduPilotJson, JsonConfig, PwmMap
-from .firmware import ArduRover, Home, find_ardurover
+from .ardupilot_firmware import ArduRover, Home, find_ardurover
+from .firmware_source import FirmwareSource, run_source
 from .link import LinkClosed
-from .placement import shared_cpu
 from .protocol import steering_sign
 
 #: Columns logged after odrc.recorder.LOG_COLUMNS.
@@ -55,198 +53,23 @@ def servo_columns(cmd) -> dict[str, float]:
             "frame_count": float(cmd.frame_count) if cmd else nan}
 
 
-class ArduPilotSource:
-    """ArduPilot Rover SITL as a rudder source (module docstring).
-
-    Parameters
-    ----------
-    firmware : path of ardurover, or None for ``$ODRC_ARDUPILOT_ROVER``.
-    gcs_every : run the MAVLink client every this many frames (5 = 50 Hz at 250 Hz physics,
-        Rover's loop rate; its sockets are read without blocking).
-    speedup : ``ardurover --speedup``.
-    home : ``--home`` (heading from the plant's initial heading when None).
-    pwm : the PWM map (SERVO1 steering, SERVO3 throttle).
-    gcs : options of the GUIDED client.
-    extra_defaults : parameter files loaded after ArduPilot's rover defaults and before the
-        project's boat file (:class:`hil.firmware.ArduRover`).
-    one_cpu : run this thread and ardurover on one CPU (:func:`hil.placement.shared_cpu`) from
-        ``start`` to ``finish``: in lockstep they never compute at once, and a hand-off on one
-        CPU is a plain context switch.  Measured on the 2-CPU VM (calm, 71 s simulated):
-        23.5-28x real time pinned against 16-17x unpinned.
-    frame_rate_hz : JSON frames per simulated second (``ardurover --rate`` and the
-        protocol's ``steps_per_frame``); None = the physics rate, one frame per physics step.
-        A divisor of the physics rate gives several physics steps per frame, the rudder held
-        between frames.  It must stay >= 1.8 x Rover's 50 Hz loop: at 50 Hz pre-arm refuses
-        for ever ("Gyro 0 rate 54Hz < loop ratex1.8 90Hz", measured); 125 Hz works.
-    stream : where the few messages go (stderr).
-    """
-
-    extra_columns = EXTRA_COLUMNS
-    swallowed: tuple[type[BaseException], ...] = (LinkClosed,)
-
-    def __init__(self, firmware: str | Path | None = None, *, gcs_every: int = 5, speedup: float = 1000.0,
-                 home: Home | None = None, pwm: PwmMap = PwmMap(), gcs: GcsConfig = GcsConfig(),
-                 extra_defaults: tuple[str | Path, ...] = (), frame_rate_hz: int | None = None,
-                 one_cpu: bool = True, stream: TextIO | None = None) -> None:
-        if not (isinstance(gcs_every, int) and 1 <= gcs_every <= 1000):
-            raise ConfigError(f"gcs_every = {gcs_every!r}: expected a whole number of frames in 1..1000")
-        self.firmware_path = firmware
-        self.frame_rate_hz = frame_rate_hz
-        self.extra_defaults = tuple(Path(p) for p in extra_defaults)
-        self.one_cpu = one_cpu
-        self.cpu: int | None = None
-        self._stack = contextlib.ExitStack()
-        self.gcs_every, self.speedup, self.home, self.pwm = gcs_every, float(speedup), home, pwm
-        self.stream = stream if stream is not None else sys.stderr
-        self.gcs = ArduPilotGcs(gcs, stream=self.stream)
-        self.proto: ArduPilotJson | None = None
-        self.firmware: ArduRover | None = None
-        self.reference: Callable[[float], float] | None = None
-        self.startup_s: float | None = None
-        self._binary: Path | None = None
-        self._k_gcs = 0
-        self._metrics: dict[str, Any] | None = None
-
-    # -- RudderSource ------------------------------------------------------------------------
-    def prepare(self, plant: Any, setup: Any):
-        """Find the binary, bind the JSON (UDP) and MAVLink (TCP) sockets; cadence 1 step."""
-        from odrc.run_loop import Cadence
-
-        self._binary = find_ardurover(self.firmware_path)
-        pc = setup.plant
-        rate = 1.0 / pc.physics_dt_s
-        if abs(rate - round(rate)) > 1e-6:
-            raise ConfigError(f"plant.physics_dt_s = {pc.physics_dt_s!r}: ArduPilot needs a whole number of Hz "
-                              "(ardurover --rate)")
-        if self.frame_rate_hz is not None:
-            n = rate / self.frame_rate_hz
-            if not (isinstance(self.frame_rate_hz, int) and self.frame_rate_hz > 0 and abs(n - round(n)) < 1e-9):
-                raise ConfigError(f"frame_rate_hz = {self.frame_rate_hz!r}: expected a whole divisor of the physics "
-                                  f"rate ({rate:g} Hz)")
-        self.reference = setup.reference
-        spf = None if self.frame_rate_hz is None else int(round(rate / self.frame_rate_hz))
-        self.proto = ArduPilotJson(JsonConfig(port=0, pwm=self.pwm, rudder_limit_rad=pc.rudder_limit_rad,
-                                              steering_sign=steering_sign(setup.design.model),
-                                              steps_per_frame=spf),
-                                   pc.physics_dt_s, stream=self.stream)
-        self.proto.open()
-        self.gcs.open()
-        if self.home is None:
-            self.home = Home(heading_deg=math.degrees(getattr(pc, "psi0_rad", 0.0)))
-        return Cadence(pc.physics_dt_s, 1, max(1, int(round(setup.control_dt_s / pc.physics_dt_s))))
-
-    def start(self, out_dir: Path, stop: Any = None) -> None:
-        """Start ardurover in ``out_dir/ardurover`` and wait for its MAVLink connection."""
-        proto = self.proto
-        fw = ArduRover(self._binary, Path(out_dir) / "ardurover", json_port=proto.port, mavlink_port=self.gcs.open(),
-                       rate_hz=self.frame_rate_hz or int(round(1.0 / proto.dt)), home=self.home,
-                       speedup=self.speedup, extra_defaults=self.extra_defaults)
-        self.firmware = fw
-        proto.watch, proto.stop = fw.exit_reason, stop
-        self.cpu = self._stack.enter_context(shared_cpu(self.one_cpu))   # ardurover inherits the mask
-        fw.start()
-        self.gcs.accept(fw.exit_reason, stop)
-        self.gcs.set_heading(self.reference(0.0))
-
-    def _gcs(self, meas) -> None:
-        self._k_gcs += 1
-        if self._k_gcs >= self.gcs_every:
-            self._k_gcs = 0
-            self.gcs.set_heading(self.reference(max(0.0, float(meas.t))))
-            self.gcs.update(self.proto.clock_s)           # ArduPilot's clock: continuous across a reset
-
-    def exchange(self, meas: Any, k: int, last: bool) -> float:
-        """The rudder for the next physics step; on the ``last`` one the held rudder (no I/O)."""
-        if last and self.proto.last is not None:
-            return self.proto.last.rudder_rad
-        try:
-            rudder = self.proto.exchange(meas, k)
-            self._gcs(meas)
-        except LinkClosed as exc:
-            raise self._why_closed(exc) from exc
-        return rudder
-
-    def _why_closed(self, exc: LinkClosed, wait_s: float = 2.0) -> LinkClosed:
-        """The error to end the run with when a link closed: ardurover's exit (signal or code)
-        when it has ended, else ``exc``.  A killed firmware's sockets can close before its
-        exit is visible to ``poll``, so this waits up to ``wait_s`` (wall) for it."""
-        fw = self.firmware
-        if fw is None:
-            return exc
-        deadline = time.monotonic() + wait_s
-        why = fw.exit_reason()
-        while why is None and time.monotonic() < deadline:
-            time.sleep(0.01)
-            why = fw.exit_reason()
-        return exc if why is None else LinkClosed(f"ardurover {why} ({exc})")
-
-    def warmup(self, plant: Any, stop: Any = None, max_s: float = 300.0) -> float:
-        """Step ``plant`` in lockstep until ArduPilot is armed in GUIDED; returns the simulated
-        seconds it took.  Raises :class:`LinkClosed` if it is not steering after ``max_s``."""
-        t0 = plant.time
-        k = 0
-        while not self.gcs.steering:
-            if stop is not None:
-                stop.check()
-            if plant.time - t0 > max_s:
-                raise LinkClosed(f"ArduPilot not armed in GUIDED after {max_s:g} s of start-up; last messages: "
-                                 + "; ".join(s for _, s in self.gcs.statustext[-3:]))
-            meas = plant.measurement()
-            rudder = self.proto.exchange(meas, k)
-            self._gcs(meas)
-            plant.step(rudder)
-            k += 1
-        self.startup_s = plant.time - t0
-        return self.startup_s
-
-    def row(self, meas: Any) -> tuple[float, dict[str, float]]:
-        att = self.gcs.attitude
-        return self.reference(meas.t), {
-            **servo_columns(self.proto.last), "armed": float(self.gcs.armed),
-            "guided": float(self.gcs.custom_mode == 15), "ap_yaw": att[2] if att else math.nan}
-
-    def metrics(self, wall_s: float) -> dict[str, Any]:
-        """Start-up length, the link's and the client's summaries, where ardurover ran and
-        logged; ``finish`` adds how it exited to this same dict (the loop writes it after)."""
-        fw = self.firmware
-        faults = (self.proto.summary().get("faults") or {}) if self.proto else {}
-        self._metrics = {"startup_s": self.startup_s,
-                "lockstep_faults": int(sum(v for v in faults.values() if isinstance(v, (int, float)))),
-                "ardupilot": {"cpu": self.cpu, "json": self.proto.summary() if self.proto else None, "gcs": self.gcs.summary(),
-                              "firmware": None if fw is None else {
-                                  "binary": str(fw.binary), "run_dir": str(fw.run_dir),
-                                  "logs": str(fw.run_dir / "logs"), "exit": fw.exit_reason()}}}
-        return self._metrics
-
-    def finish(self, status: str, message: str) -> None:
-        try:
-            if self.firmware is not None:
-                alive = self.proto.keep_alive if self.proto is not None and self.proto.sock is not None else None
-                self.firmware.stop(keep_alive=alive)
-                fw_metrics = (self._metrics or {}).get("ardupilot", {}).get("firmware")
-                if fw_metrics is not None:
-                    fw_metrics["exit"] = self.firmware.exit_reason()
-        finally:
-            self.gcs.close()
-            if self.proto is not None:
-                self.proto.close()
-            self._stack.close()                          # the thread's old CPU mask back
-
-
 class ArduPilotJsonSource:
-    """The JSON physics link alone, for an ArduPilot started by the user (module docstring).
+    """The JSON physics link alone, for an ArduPilot started by the user (module docstring);
+    the link of :class:`ArduPilotSource` too.
 
     A :class:`odrc.run_loop.RudderSource` with cadence 1: ``start`` waits (wall,
     ``config.first_frame_timeout_s``) for the first servo packet, ``exchange`` runs the
     lockstep, ``row`` logs the scenario's reference (the user commands ArduPilot; the
-    reference is what the heading metrics compare with).
+    reference is what the heading metrics compare with).  ``announce``: print where it waits.
     """
 
     extra_columns = ("steering", "throttle", "pwm_steering", "pwm_throttle", "frame_count")
     swallowed: tuple[type[BaseException], ...] = (LinkClosed,)
 
-    def __init__(self, config: JsonConfig = JsonConfig(), *, stream: TextIO | None = None) -> None:
+    def __init__(self, config: JsonConfig = JsonConfig(), *, announce: bool = True,
+                 stream: TextIO | None = None) -> None:
         self.config = config
+        self.announce = announce
         self.stream = stream if stream is not None else sys.stderr
         self.proto: ArduPilotJson | None = None
         self.reference: Callable[[float], float] | None = None
@@ -262,15 +85,20 @@ class ArduPilotJsonSource:
         self.reference = setup.reference
         self.proto = ArduPilotJson(cfg, pc.physics_dt_s, stream=self.stream)
         host, port = self.proto.open()                     # a port in use is bad input: before any file
-        print(f"odrc ardupilot-json: waiting for ArduPilot's servo packets on udp:{host}:{port}",
-              file=self.stream, flush=True)
+        if self.announce:
+            print(f"odrc ardupilot-json: waiting for ArduPilot's servo packets on udp:{host}:{port}",
+                  file=self.stream, flush=True)
         return Cadence(pc.physics_dt_s, 1, max(1, int(round(setup.control_dt_s / pc.physics_dt_s))))
 
     def start(self, out_dir: Path, stop: Any = None) -> None:
         self.proto.stop = stop                             # the first exchange waits for the first frame
 
+    def held(self, last: bool) -> bool:
+        """The ``last`` exchange, once a frame came: the held rudder, no I/O."""
+        return last and self.proto.last is not None
+
     def exchange(self, meas: Any, k: int, last: bool) -> float:
-        if last and self.proto.last is not None:
+        if self.held(last):
             return self.proto.last.rudder_rad
         return self.proto.exchange(meas, k)
 
@@ -285,6 +113,151 @@ class ArduPilotJsonSource:
             self.proto.close()
 
 
+class ArduPilotSource(FirmwareSource):
+    """ArduPilot Rover SITL as a rudder source (module docstring): the JSON link
+    (:class:`ArduPilotJsonSource`) and the GUIDED client (:class:`hil.ardupilot_gcs.ArduPilotGcs`)
+    on a :class:`hil.firmware_source.FirmwareSource` (the child's life, warm-up, metrics).
+
+    Parameters
+    ----------
+    firmware : path of ardurover, or None for ``$ODRC_ARDUPILOT_ROVER``.
+    gcs_every : run the MAVLink client every this many frames (5 = 50 Hz at 250 Hz physics,
+        Rover's loop rate; its sockets are read without blocking).
+    speedup : ``ardurover --speedup``.
+    home : ``--home`` (heading from the plant's initial heading when None).
+    pwm : the PWM map (SERVO1 steering, SERVO3 throttle).
+    gcs : options of the GUIDED client.
+    extra_defaults : parameter files loaded after ArduPilot's rover defaults and before the
+        project's boat file (:class:`hil.ardupilot_firmware.ArduRover`).
+    one_cpu : run this thread and ardurover on one CPU (:func:`hil.placement.shared_cpu`) from
+        ``start`` to ``finish``: in lockstep they never compute at once, and a hand-off on one
+        CPU is a plain context switch.  Measured on the 2-CPU VM (calm, 71 s simulated):
+        23.5-28x real time pinned against 16-17x unpinned.
+    frame_rate_hz : JSON frames per simulated second (``ardurover --rate`` and the
+        protocol's ``steps_per_frame``); None = the physics rate, one frame per physics step.
+        A divisor of the physics rate gives several physics steps per frame, the rudder held
+        between frames.  It must stay >= 1.8 x Rover's 50 Hz loop: at 50 Hz pre-arm refuses
+        for ever ("Gyro 0 rate 54Hz < loop ratex1.8 90Hz", measured); 125 Hz works.
+    startup_max_s : simulated seconds ArduPilot gets to be armed in GUIDED (:meth:`warmup`).
+    stream : where the few messages go (stderr).
+    """
+
+    name = "ArduPilot"
+    steering_mode = "GUIDED"
+    metrics_key = "ardupilot"
+    link_kind = "ardupilot-json"
+    link_closes_first = False                  # ardurover exits on SIGTERM only while its frames are answered
+    extra_columns = EXTRA_COLUMNS
+
+    def __init__(self, firmware: str | Path | None = None, *, gcs_every: int = 5, speedup: float = 1000.0,
+                 home: Home | None = None, pwm: PwmMap = PwmMap(), gcs: GcsConfig = GcsConfig(),
+                 extra_defaults: tuple[str | Path, ...] = (), frame_rate_hz: int | None = None,
+                 one_cpu: bool = True, startup_max_s: float = 300.0, stream: TextIO | None = None) -> None:
+        if not (isinstance(gcs_every, int) and 1 <= gcs_every <= 1000):
+            raise ConfigError(f"gcs_every = {gcs_every!r}: expected a whole number of frames in 1..1000")
+        super().__init__(one_cpu=one_cpu, startup_max_s=startup_max_s, stream=stream)
+        self.firmware_path = firmware
+        self.frame_rate_hz = frame_rate_hz
+        self.extra_defaults = tuple(Path(p) for p in extra_defaults)
+        self.gcs_every, self.speedup, self.home = gcs_every, float(speedup), home
+        self.gcs = ArduPilotGcs(gcs, stream=self.stream)
+        self.link = ArduPilotJsonSource(JsonConfig(port=0, pwm=pwm), announce=False, stream=self.stream)
+        self._binary: Path | None = None
+        self._k_gcs = 0
+
+    @property
+    def proto(self) -> ArduPilotJson | None:
+        """The JSON protocol (the link's)."""
+        return self.link.proto
+
+    # -- RudderSource ------------------------------------------------------------------------
+    def prepare(self, plant: Any, setup: Any):
+        """Find the binary, bind the JSON (UDP) and MAVLink (TCP) sockets; cadence 1 step."""
+        from dataclasses import replace
+
+        self._binary = find_ardurover(self.firmware_path)
+        pc = setup.plant
+        rate = 1.0 / pc.physics_dt_s
+        if abs(rate - round(rate)) > 1e-6:
+            raise ConfigError(f"plant.physics_dt_s = {pc.physics_dt_s!r}: ArduPilot needs a whole number of Hz "
+                              "(ardurover --rate)")
+        if self.frame_rate_hz is not None:
+            n = rate / self.frame_rate_hz
+            if not (isinstance(self.frame_rate_hz, int) and self.frame_rate_hz > 0 and abs(n - round(n)) < 1e-9):
+                raise ConfigError(f"frame_rate_hz = {self.frame_rate_hz!r}: expected a whole divisor of the physics "
+                                  f"rate ({rate:g} Hz)")
+        self.reference = setup.reference
+        spf = None if self.frame_rate_hz is None else int(round(rate / self.frame_rate_hz))
+        self.link.config = replace(self.link.config, steps_per_frame=spf)
+        cadence = self.link.prepare(plant, setup)
+        self.gcs.open()
+        if self.home is None:
+            self.home = Home(heading_deg=math.degrees(getattr(pc, "psi0_rad", 0.0)))
+        return cadence
+
+    def make_firmware(self, out_dir: Path) -> ArduRover:
+        proto = self.proto
+        return ArduRover(self._binary, out_dir / "ardurover", json_port=proto.port, mavlink_port=self.gcs.open(),
+                         rate_hz=self.frame_rate_hz or int(round(1.0 / proto.dt)), home=self.home,
+                         speedup=self.speedup, extra_defaults=self.extra_defaults)
+
+    def connect(self, out_dir: Path, stop: Any) -> None:
+        """The JSON link watches ardurover; wait for its MAVLink connection."""
+        self.link.start(out_dir, stop)
+        self.proto.watch = self.firmware.exit_reason
+        self.gcs.accept(self.firmware.exit_reason, stop)
+        self.gcs.set_heading(self.reference(0.0))
+
+    def _gcs(self, meas) -> None:
+        self._k_gcs += 1
+        if self._k_gcs >= self.gcs_every:
+            self._k_gcs = 0
+            self.gcs.set_heading(self.reference(max(0.0, float(meas.t))))
+            self.gcs.update(self.proto.clock_s)           # ArduPilot's clock: continuous across a reset
+
+    def exchange(self, meas: Any, k: int, last: bool) -> float:
+        """The rudder for the next physics step; on the ``last`` one the held rudder (no I/O)."""
+        if self.link.held(last):
+            return self.link.exchange(meas, k, last)
+        try:
+            rudder = self.link.exchange(meas, k, last)
+            self._gcs(meas)
+        except LinkClosed as exc:
+            why = self.gone(2.0)
+            raise (exc if why is None else LinkClosed(f"ardurover {why} ({exc})")) from exc
+        return rudder
+
+    def steering(self) -> bool:
+        return self.gcs.steering
+
+    def statustext(self) -> list[tuple[float, str]]:
+        return self.gcs.statustext
+
+    def row(self, meas: Any) -> tuple[float, dict[str, float]]:
+        psi_ref, cols = self.link.row(meas)
+        att = self.gcs.attitude
+        return psi_ref, {**cols, "armed": float(self.gcs.armed), "guided": float(self.gcs.custom_mode == 15),
+                         "ap_yaw": att[2] if att else math.nan}
+
+    def link_faults(self) -> dict[str, Any] | None:
+        return (self.proto.summary().get("faults") or {}) if self.proto else {}
+
+    def source_metrics(self) -> dict[str, Any]:
+        return {"cpu": self.cpu, "json": self.proto.summary() if self.proto else None, "gcs": self.gcs.summary()}
+
+    def firmware_metrics(self) -> dict[str, Any]:
+        fw = self.firmware
+        return {"binary": str(fw.binary), "run_dir": str(fw.run_dir), "logs": str(fw.run_dir / "logs"),
+                "exit": fw.exit_reason()}
+
+    def firmware_stop_options(self) -> dict[str, Any]:
+        proto = self.proto
+        return {"keep_alive": proto.keep_alive if proto is not None and proto.sock is not None else None}
+
+    def close_client(self) -> None:
+        self.gcs.close()
+
+
 def run_ardupilot(sc, *, firmware: str | Path | None = None, duration_s: float | None = None,
                   out_dir: str | Path | None = None, seed: int | None = None, plots: bool = True,
                   progress: bool | None = None, stream: TextIO | None = None):
@@ -297,14 +270,8 @@ def run_ardupilot(sc, *, firmware: str | Path | None = None, duration_s: float |
     scenario's reference.  Returns an :class:`odrc.run_loop.RunResult`; a missing binary is a
     one-line :class:`ConfigError` before anything is written.
     """
-    from odrc.run_loop import run_loop
-    from odrc.runner import default_out_dir, prepare_run
-
-    setup = prepare_run(sc, seed=seed, duration_s=duration_s)
-    out = Path(out_dir) if out_dir is not None else default_out_dir(sc, "ardupilot")
-    return run_loop(setup, ArduPilotSource(firmware, stream=stream), out_dir=out, title=f"{sc.name} / ardupilot",
-                    labels={"scenario": sc.name, "controller": "ardupilot", "seed": seed}, plots=plots,
-                    progress=progress, stream=stream)
+    return run_source(sc, ArduPilotSource(firmware, stream=stream), "ardupilot", duration_s=duration_s,
+                      out_dir=out_dir, seed=seed, plots=plots, progress=progress, stream=stream)
 
 
 def run_ardupilot_case(sc, *, duration_s: float | None = None, seed: int | None = None,

@@ -44,6 +44,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Any, TextIO
 
+from odrc.controllers.base import ControllerError, checked_command
 from odrc.controllers.registry import AUTOPILOT_NAMES
 from odrc.errors import ConfigError
 
@@ -244,8 +245,8 @@ class MavlinkAutopilot:
             self._next_us = (rel // self.ctrl_us + 1) * self.ctrl_us
             meas = self._measurement(t)
             if self.armed and meas is not None:
-                u = float(self.ctrl.update(t, meas))
-                self.rudder_cmd = u if math.isfinite(u) else 0.0
+                # as in process: a controller that raises or returns NaN / inf ends the run
+                self.rudder_cmd = checked_command(self.ctrl, t, meas, self.cfg.controller)
                 self.updates += 1
                 ms = int(t * 1000) & 0xFFFFFFFF
                 out.append(mav.named_value_float_encode(ms, b"psi_ref", float(self.reference(t))))
@@ -333,6 +334,9 @@ class MavlinkAutopilot:
             code = EXIT_INTERRUPTED
         except ConnectionError as exc:
             self._say(str(exc))
+            code = EXIT_FAILED
+        except ControllerError as exc:
+            self._say(f"error: {exc}")
             code = EXIT_FAILED
         finally:
             if self.link is not None:

@@ -63,7 +63,7 @@ from pathlib import Path
 from typing import Any, Callable, TextIO
 
 from odrc.errors import ConfigError, check_range
-from odrc.run_loop import Cadence, RunResult, RunSetup, run_loop
+from odrc.run_loop import Cadence, RunResult, RunSetup
 from odrc.stop import StopRequest
 
 from . import protocol as P
@@ -229,14 +229,19 @@ class HilBridge:
     on_open : callable (port) -> None, optional
         Called once the port is bound and the run's files are open, before waiting for a
         client (so a caller can start the client process).
+    neutral_when : callable () -> bool, optional
+        While it returns True the rudder is neutral, whatever the last actuator message (a
+        firmware that says on another link that it is disarmed: PX4's heartbeats).
     """
 
     extra_columns = EXTRA_COLUMNS
     swallowed: tuple[type[BaseException], ...] = (ConfigError,)
 
     def __init__(self, config: BridgeConfig, *, stream: TextIO | None = None, listener: socket.socket | None = None,
-                 on_open: Callable[[int], None] | None = None) -> None:
+                 on_open: Callable[[int], None] | None = None,
+                 neutral_when: Callable[[], bool] | None = None) -> None:
         self.cfg = config
+        self.neutral_when = neutral_when
         self.stream = stream if stream is not None else sys.stderr
         self.stats = LinkStats()
         self.faults = FaultCounters()
@@ -556,6 +561,8 @@ class HilBridge:
     # -- the step --------------------------------------------------------------------------
     def rudder(self, t_sim: float, limit_rad: float, sign: int) -> float:
         """The rudder (rad) to apply now (step 4 of the module docstring)."""
+        if self.neutral_when is not None and self.neutral_when():
+            return 0.0
         cmd = self.cmd
         if cmd is None:
             return 0.0
@@ -632,7 +639,7 @@ class HilBridge:
     def exchange(self, meas, k: int, last: bool) -> float:
         """Physics step ``k``: sensors out, the answer in (not waited for on the ``last``), the rudder."""
         self._accept_pending(0.0)
-        t_usec = P.TIME_OFFSET_US + k * self._dt_us
+        t_usec = self.time_usec(k)
         self._t_usec = t_usec
         sample = self.sensors.sample(meas, k)
         if self.link is not None:
@@ -644,6 +651,10 @@ class HilBridge:
         if not last:
             self._await_answer(meas.t, t_usec, self._pacer)
         return self.rudder(meas.t, self._limit, self._sign)
+
+    def time_usec(self, k: int) -> int:
+        """``time_usec`` of physics step ``k`` (the peer's lockstep clock)."""
+        return P.TIME_OFFSET_US + k * self._dt_us
 
     def row(self, meas) -> tuple[float, dict[str, float]]:
         """psi_ref (the peer's, if it sends one) and the link's columns of :data:`EXTRA_COLUMNS`."""
@@ -725,15 +736,16 @@ def run_bridge(sc, config: BridgeConfig, *, duration_s: float | None = None, out
         Bad input (a port in use: nothing written), or no client within ``connect_timeout_s``
         (the run's files are written first, with status ``error``).
     """
-    from odrc.runner import default_out_dir, prepare_run
+    from .firmware_source import run_source
 
     stream = stream if stream is not None else sys.stderr
-    setup = prepare_run(sc, seed=seed, duration_s=duration_s)
-    out = Path(out_dir) if out_dir is not None else default_out_dir(sc, controller_label)
     bridge = HilBridge(config, stream=stream, listener=listener, on_open=on_open)
-    result = run_loop(setup, bridge, out_dir=out, title=f"{sc.name} / {controller_label}",
-                      labels={"scenario": sc.name, "controller": controller_label, "seed": seed}, plots=plots,
-                      progress=progress, stream=stream)
+    return raise_no_client(run_source(sc, bridge, controller_label, duration_s=duration_s, out_dir=out_dir,
+                                      seed=seed, plots=plots, progress=progress, stream=stream))
+
+
+def raise_no_client(result: RunResult) -> RunResult:
+    """``result``, or the :class:`ConfigError` of a run no simulator client connected to."""
     if result.status == "error" and result.message.startswith("no simulator client"):
         raise ConfigError(result.message)
     return result

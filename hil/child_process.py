@@ -1,11 +1,13 @@
 """A firmware as a child process: instance locks, its own process group, its console, its stop.
 
-What every firmware launcher (:mod:`hil.firmware` for ArduPilot, :mod:`hil.px4_firmware` for
-PX4) needs the same way:
+What every child a run starts (:mod:`hil.ardupilot_firmware` for ArduPilot,
+:mod:`hil.px4_firmware` for PX4, :class:`hil.autopilot_source.AutopilotProcess` for our own
+autopilot) needs the same way:
 
-* :func:`claim_instance`: the lowest instance number no other odrc run holds, by an
-  exclusive ``flock`` on ``odrc-<kind>-<N>.lock`` in the temp folder (held for the life of
-  the process, so parallel runs get different ports);
+* :meth:`FirmwareProcess.claim_instance` (the one :func:`claim_instance`): the lowest
+  instance number no other odrc run holds, by an exclusive ``flock`` on
+  ``odrc-<kind>-<N>.lock`` in the temp folder (held for the life of the process, so parallel
+  runs get different ports);
 * :class:`FirmwareProcess`: start the command in its own session (process group) with
   stdout / stderr to files in the run folder, say why it ended (exit code or signal and the
   last console line), and stop it: SIGTERM to the group, SIGKILL after a bound, then
@@ -91,10 +93,25 @@ class FirmwareProcess:
     name = "firmware"
     console_label = "console line"
     stop_timeout_s = 2.0
+    #: wall seconds :meth:`stop` first waits for the process to end by itself (our autopilot
+    #: exits when the bridge closes its link)
+    exit_wait_s = 0.0
+    #: its own session and process group (signals go to the group); False: a plain child,
+    #: in our process group (Ctrl-C reaches it too), signalled alone
+    own_group = True
+    #: the lock files' name (``odrc-<kind>-<N>.lock``) and the instances tried by
+    #: :meth:`claim_instance`; set by each firmware that takes an instance number
+    kind = "firmware"
+    max_instance = 0
 
     proc: subprocess.Popen | None = None
     instance: InstanceLock | None = None
-    started_at: float | None = None
+
+    @classmethod
+    def claim_instance(cls, first: int = 0, usable: Callable[[int], bool] | None = None) -> InstanceLock:
+        """The lowest instance number >= ``first`` (below :attr:`max_instance`) that no other
+        odrc run holds for :attr:`kind` and for which ``usable(n)``, if given, is true."""
+        return claim_instance(cls.kind, cls.max_instance, first, usable)
 
     @property
     def stdout_path(self) -> Path:
@@ -109,21 +126,23 @@ class FirmwareProcess:
         return (self.stderr_path,)
 
     def spawn(self, cmd: Sequence[str], *, cwd: Path, env: dict | None = None, what: str) -> None:
-        """Start ``cmd`` in its own session, stdout / stderr to :attr:`stdout_path` / :attr:`stderr_path`.
+        """Start ``cmd`` (in its own session if :attr:`own_group`), stdout / stderr to
+        :attr:`stdout_path` / :attr:`stderr_path` (one file, interleaved, when they are the same).
 
         ``what``: the path named by the one-line :class:`ConfigError` when it cannot start.
         """
         out = open(self.stdout_path, "wb")
-        err = open(self.stderr_path, "wb")
+        merged = self.stderr_path == self.stdout_path
+        err = subprocess.STDOUT if merged else open(self.stderr_path, "wb")
         try:
             self.proc = subprocess.Popen(list(cmd), cwd=cwd, env=env, stdin=subprocess.DEVNULL, stdout=out,
-                                         stderr=err, start_new_session=True)
+                                         stderr=err, start_new_session=self.own_group)
         except OSError as exc:
             raise ConfigError(f"{self.name} = {what!r}: cannot start ({exc.strerror})") from None
         finally:
             out.close()
-            err.close()
-        self.started_at = time.monotonic()
+            if not merged:
+                err.close()
 
     @property
     def pid(self) -> int | None:
@@ -148,20 +167,33 @@ class FirmwareProcess:
                 break
         return f"{self.name} {how}{tail}"
 
+    def _signal(self, sig: int) -> None:
+        if self.own_group:
+            os.killpg(self.proc.pid, sig)
+        else:
+            self.proc.send_signal(sig)
+
     def stop(self, timeout_s: float | None = None, keep_alive: Callable[[], object] | None = None) -> int | None:
-        """SIGTERM to the process group, SIGKILL after ``timeout_s`` (default
-        :attr:`stop_timeout_s`), then SIGKILL to anything left in the group; releases the
-        instance; returns the exit code.  ``keep_alive`` is called meanwhile, for a firmware
-        that acts on SIGTERM only while its simulator keeps answering (ArduPilot)."""
+        """After waiting up to :attr:`exit_wait_s` for it to end by itself: SIGTERM to the
+        process group, SIGKILL after ``timeout_s`` (default :attr:`stop_timeout_s`), then
+        SIGKILL to anything left in the group; releases the instance; returns the exit code.
+        ``keep_alive`` is called meanwhile, for a firmware that acts on SIGTERM only while its
+        simulator keeps answering (ArduPilot).  (Without :attr:`own_group` the signals go to
+        the process alone.)"""
         proc = self.proc
         timeout_s = self.stop_timeout_s if timeout_s is None else timeout_s
         try:
             if proc is None:
                 return None
+            if self.exit_wait_s > 0:
+                try:
+                    proc.wait(timeout=self.exit_wait_s)
+                except subprocess.TimeoutExpired:
+                    pass
             if proc.poll() is None:
                 for sig, wait in ((signal.SIGTERM, timeout_s), (signal.SIGKILL, 5.0)):
                     try:
-                        os.killpg(proc.pid, sig)
+                        self._signal(sig)
                     except ProcessLookupError:
                         break
                     deadline = time.monotonic() + wait
@@ -172,15 +204,26 @@ class FirmwareProcess:
                             time.sleep(0.02)
                     if proc.poll() is not None:
                         break
-            try:                                   # anything left in its group (module helpers)
-                os.killpg(proc.pid, signal.SIGKILL)
-            except (ProcessLookupError, PermissionError):
-                pass
+            if self.own_group:
+                try:                               # anything left in its group (module helpers)
+                    os.killpg(proc.pid, signal.SIGKILL)
+                except (ProcessLookupError, PermissionError):
+                    pass
             return proc.poll()
         finally:
             if self.instance is not None:
                 self.instance.release()
                 self.instance = None
+
+    def gone(self, wait_s: float = 0.0) -> str | None:
+        """:meth:`exit_reason`, waiting up to ``wait_s`` (wall) for an exit to show: a killed
+        firmware's sockets can close before its exit is visible to ``poll``."""
+        deadline = time.monotonic() + wait_s
+        why = self.exit_reason()
+        while why is None and time.monotonic() < deadline:
+            time.sleep(0.01)
+            why = self.exit_reason()
+        return why
 
     def __enter__(self):
         return self.start()

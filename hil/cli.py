@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import subprocess
 import sys
 from pathlib import Path
 from typing import Any, Sequence, TextIO
@@ -22,7 +21,7 @@ from odrc.cli_common import PeerPilot, add_scenario_argument, check_controllers,
 from odrc.controllers.registry import AUTOPILOT_NAMES
 from odrc.errors import ConfigError
 
-from .placement import AUTOPILOT_CPU_CHOICES, check_autopilot_cpu, shared_cpu
+from .placement import AUTOPILOT_CPU_CHOICES, check_autopilot_cpu
 
 #: What our autopilot may see (:data:`hil.autopilot.STATES`; written out so that building the
 #: parser does not import pymavlink).
@@ -260,12 +259,9 @@ def _serve_px4(sc, args):
 
 def _serve_ardupilot_json(sc, args):
     """``odrc hil --protocol ardupilot-json``: the plant behind ArduPilot's JSON backend."""
-    from odrc.run_loop import run_loop
-    from odrc.runner import default_out_dir, prepare_run
-
     from .ardupilot_json import JsonConfig
     from .ardupilot_source import ArduPilotJsonSource
-
+    from .firmware_source import run_source
     from .link import parse_endpoint
 
     given = [d for d, default in args.px4_option_defaults.items() if getattr(args, d) != default]
@@ -276,11 +272,8 @@ def _serve_ardupilot_json(sc, args):
     if scheme not in ("udp", "udpin"):
         raise ConfigError(f"--listen = {args.listen!r}: expected a udp: address for --protocol ardupilot-json")
     source = ArduPilotJsonSource(JsonConfig(host=host, port=port, allow_remote=args.allow_remote))
-    setup = prepare_run(sc, seed=args.seed, duration_s=args.duration)
-    out = args.out if args.out is not None else default_out_dir(sc, "ardupilot-json")
-    return run_loop(setup, source, out_dir=out, title=f"{sc.name} / ardupilot-json",
-                    labels={"scenario": sc.name, "controller": "ardupilot-json", "seed": args.seed},
-                    plots=not args.no_plots, progress=False if args.quiet else None)
+    return run_source(sc, source, "ardupilot-json", duration_s=args.duration, out_dir=args.out, seed=args.seed,
+                      plots=not args.no_plots, progress=False if args.quiet else None)
 
 
 def autopilot_config_from_args(args, sc) -> Any:
@@ -357,7 +350,9 @@ def run_mavlink(scenario, *, state: str = "truth", duration_s: float | None = No
     from odrc.runner import default_out_dir
 
     from .autopilot import STATES
-    from .bridge import BridgeConfig, run_bridge
+    from .autopilot_source import AutopilotSource, autopilot_command
+    from .bridge import BridgeConfig, raise_no_client
+    from .firmware_source import run_source
     from .link import load_signing_key
     from .sensors import SensorNoise
 
@@ -380,61 +375,12 @@ def run_mavlink(scenario, *, state: str = "truth", duration_s: float | None = No
     cfg = BridgeConfig(host="127.0.0.1", port=0, lockstep=lockstep, strict_timeout_s=strict_timeout_s,
                        first_actuator_wait_s=strict_timeout_s, connect_timeout_s=60.0,
                        noise=SensorNoise().scaled(noise_scale), signing_key=key, spin_s=spin_us * 1e-6)
-    child: dict[str, Any] = {}
-    log_fh = open(out / "autopilot.log", "w", encoding="utf-8")
-
-    def start_autopilot(port: int) -> None:
-        cmd = [sys.executable, "-m", "hil", "autopilot", "--scenario", str(sc_path),
-               "--connect", f"tcp:127.0.0.1:{port}", "--state", state, "--controller", name,
-               "--gcs", gcs or "none", "--connect-timeout", "60", "--spin-us", str(spin_us)]
-        if seed is not None:
-            cmd += ["--seed", str(seed)]
-        if signing_key_file:
-            cmd += ["--signing-key", str(signing_key_file)]
-        child["proc"] = subprocess.Popen(cmd, stdout=log_fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
-
-    cpu = None
-    try:
-        with shared_cpu(autopilot_cpu == "same") as cpu:     # the child inherits the mask at fork
-            result = run_bridge(scenario, cfg, duration_s=duration_s, out_dir=out, seed=seed, plots=plots,
-                                progress=progress, controller_label=f"mavlink-{name}-{state}",
-                                on_open=start_autopilot, stream=stream)
-    finally:
-        proc = child.get("proc")
-        if proc is not None:
-            try:
-                proc.wait(timeout=10.0)       # the bridge closed the link: the autopilot exits by itself
-            except subprocess.TimeoutExpired:
-                proc.terminate()
-                try:
-                    proc.wait(timeout=5.0)
-                except subprocess.TimeoutExpired:
-                    proc.kill()
-                    proc.wait()
-            except KeyboardInterrupt:
-                proc.terminate()
-                proc.wait()
-        log_fh.close()
-    proc = child.get("proc")
-    extra = {"autopilot_cpu": autopilot_cpu, "shared_cpu": cpu}
-    if proc is not None:
-        extra["autopilot_exit_code"] = proc.returncode
-    _append_metrics(out, extra)
-    result.metrics.update(extra)
-    return result
-
-
-def _append_metrics(out: Path, extra: dict[str, Any]) -> None:
-    """Add ``extra`` (the autopilot's exit code, its placement) to metrics.json, if it was written."""
-    path = out / "metrics.json"
-    if not path.exists():
-        return
-    try:
-        m = json.loads(path.read_text(encoding="utf-8"))
-        m.update(extra)
-        path.write_text(json.dumps(m, indent=2, sort_keys=True) + "\n", encoding="utf-8")
-    except (OSError, ValueError):
-        pass
+    cmd = autopilot_command(sc_path, state=state, controller=name, gcs=gcs, spin_us=spin_us, seed=seed,
+                            signing_key_file=signing_key_file)
+    source = AutopilotSource(cfg, cmd, out / "autopilot.log", one_cpu=autopilot_cpu == "same",
+                             autopilot_cpu=autopilot_cpu, stream=stream)
+    return raise_no_client(run_source(scenario, source, f"mavlink-{name}-{state}", duration_s=duration_s,
+                                      out_dir=out, seed=seed, plots=plots, progress=progress, stream=stream))
 
 
 # -- the peer pilot odrc run offers ----------------------------------------------------------

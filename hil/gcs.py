@@ -91,9 +91,6 @@ class GcsLink:
         self.commands: dict[str, int] = {}
         self.sysid = system_id
 
-    def fileno(self) -> int:
-        return self.sock.fileno()
-
     @property
     def address(self) -> tuple[str, int]:
         return self.sock.getsockname()[:2]

@@ -125,10 +125,6 @@ class TlogWriter:
             self._fh.flush()
             self._last_flush = now
 
-    def flush(self) -> None:
-        if not self._fh.closed:
-            self._fh.flush()
-
     def close(self) -> None:
         if not self._fh.closed:
             self._fh.flush()
@@ -250,13 +246,7 @@ class MavlinkLink:
         except OSError:
             self.peer = "?"
 
-    def fileno(self) -> int:
-        return self.sock.fileno()
-
     # -- sending -------------------------------------------------------------------------
-    def pack(self, msg) -> bytes:
-        return msg.pack(self.mav)
-
     def send(self, msgs: Iterable) -> None:
         """Pack and send messages in one ``sendall``; raises :class:`LinkClosed` on failure."""
         packets = [m.pack(self.mav) for m in msgs]

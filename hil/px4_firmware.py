@@ -29,12 +29,9 @@ import os
 import re
 import shutil
 from pathlib import Path
-from typing import Callable
-
 from odrc.errors import ConfigError
 
 from .child_process import FirmwareProcess, InstanceLock, firmware_location
-from .child_process import claim_instance as claim_lock
 
 ENV_VAR = "ODRC_PX4_DIR"
 #: The project's own airframe (package data; a PX4 start-up script fragment).
@@ -42,7 +39,7 @@ AIRFRAME = Path(__file__).resolve().parent / "params" / "px4-odrc-auv.airframe"
 #: SYS_AUTOSTART of the project's airframe (free in PX4's numbering of July 2025).
 AIRFRAME_ID = 22000
 AIRFRAME_NAME = f"{AIRFRAME_ID}_odrc_auv"
-#: Instances tried by :func:`claim_instance` (PX4's ports 4560 + N, 18570 + N ...).
+#: Instances tried by :meth:`Px4Sitl.claim_instance` (PX4's ports 4560 + N, 18570 + N ...).
 MAX_INSTANCE = 100
 SIM_PORT_BASE = 4560
 GCS_PORT_BASE = 18570
@@ -72,12 +69,6 @@ def find_px4(path: str | os.PathLike | None = None) -> Path:
     if not (p / "etc" / "init.d-posix" / "rcS").is_file():
         raise ConfigError(f"{src} = {path!r}: no etc/init.d-posix/rcS in it; expected PX4's SITL build folder")
     return p.resolve()
-
-
-def claim_instance(first: int = 0, usable: Callable[[int], bool] | None = None) -> InstanceLock:
-    """The lowest PX4 instance number >= ``first`` that no other odrc run holds and for which
-    ``usable(n)`` (if given) is true (its TCP port 4560 + N free, say)."""
-    return claim_lock("px4", MAX_INSTANCE, first, usable)
 
 
 def _param_line(name: str, value) -> str:
@@ -111,14 +102,6 @@ class Px4Sitl(FirmwareProcess):
         self.extra_lines += [_param_line(k, v) for k, v in (extra_params or {}).items()]
 
     @property
-    def sim_port(self) -> int:
-        return SIM_PORT_BASE + self.n
-
-    @property
-    def gcs_port(self) -> int:
-        return GCS_PORT_BASE + self.n
-
-    @property
     def work_dir(self) -> Path:
         return self.run_dir / "work"
 
@@ -128,6 +111,8 @@ class Px4Sitl(FirmwareProcess):
 
     name = "px4"
     stop_timeout_s = 5.0
+    kind = "px4"
+    max_instance = MAX_INSTANCE
 
     def console_paths(self):
         return (self.stderr_path, self.stdout_path)

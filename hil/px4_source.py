@@ -1,12 +1,13 @@
 """PX4 SITL as the run loop's rudder source: firmware + the HIL bridge + an offboard client.
 
-``odrc run --controller px4``.  A :class:`hil.bridge.HilBridge` (PX4's simulator protocol on
-TCP 127.0.0.1:4560+N) whose ``prepare`` also finds the build and claims an instance N,
-whose ``start`` starts ``bin/px4`` (:class:`hil.px4_firmware.Px4Sitl`, the project's
-airframe) and waits for its connection, and whose ``warmup`` runs PX4's start-up in lockstep
-before the scenario's t = 0 (the run loop then resets the plant; PX4's clock and position
-stay continuous: the step number goes on, and PX4's world is turned and shifted so that the
-hull is where, and heads where, PX4 last saw it: :class:`_Moved`).
+``odrc run --controller px4``.  A :class:`hil.firmware_source.FirmwareSource` (the child's life,
+CPU pinning, warm-up, exit reason, metrics) with the bridge (:class:`hil.bridge.HilBridge`,
+PX4's simulator protocol on TCP 127.0.0.1:4560+N) as its link and :class:`Px4Offboard` as its
+client.  ``prepare`` finds the build and claims an instance N, ``start`` starts ``bin/px4``
+(:class:`hil.px4_firmware.Px4Sitl`, the project's airframe) and waits for its connection, and
+``warmup`` runs PX4's start-up in lockstep before the scenario's t = 0 (the run loop then resets
+the plant; PX4's clock and position stay continuous: the step number goes on, and PX4's world is
+turned and shifted so that the hull is where, and heads where, PX4 last saw it: :class:`_Moved`).
 
 Heading.  PX4's Ackermann rover stack (v1.16) supports Offboard with a *position* or a
 *velocity* set-point (``AckermannOffboardMode``: velocity -> speed = |v_NE| and yaw
@@ -43,9 +44,11 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from odrc.errors import ConfigError, check_range
 
+from .bridge import EXTRA_COLUMNS as BRIDGE_COLUMNS
 from .bridge import BridgeConfig, HilBridge
+from .firmware_source import FirmwareSource, run_source
 from .link import LinkClosed, LinkStats, MavParser, new_mavlink
-from .px4_firmware import GCS_PORT_BASE, SIM_PORT_BASE, Px4Sitl, claim_instance, find_px4
+from .px4_firmware import GCS_PORT_BASE, SIM_PORT_BASE, Px4Sitl, find_px4
 from .sensors import SensorNoise
 
 #: PX4 main mode numbers (px4_custom_mode.h): custom_mode = main << 16 | sub << 24.
@@ -54,16 +57,6 @@ PX4_MAIN_OFFBOARD = 6
 VELOCITY_ONLY_MASK = (1 | 2 | 4) | (64 | 128 | 256) | 1024 | 2048
 
 EXTRA_COLUMNS_PX4 = ("px4_armed", "px4_offboard", "px4_yaw", "px4_roll", "px4_pitch", "px4_time_s")
-#: The bridge's fault counters that are lockstep faults of a PX4 run (``lockstep_faults`` in
-#: ``metrics.json``, with the waits for PX4's clock that timed out): a wait for an answer that
-#: timed out, an answer gap (no answer for ``answer_gap_s`` while PX4 is answering), a lost
-#: connection, a failsafe, a malformed actuator message.  Not counted: ``stale_actuators``
-#: (an answer for a step the bridge did not wait on, applied one step later; a statistic of
-#: not waiting between PX4's ticks, like ``steps_without_answer``).
-LOCKSTEP_FAULTS = ("lockstep_timeouts", "answer_gaps", "disconnects", "failsafe_entries", "nonfinite_actuator",
-                   "out_of_range_actuator")
-
-
 class Px4Offboard:
     """The GCS side of PX4: heartbeats, arming, Offboard, velocity set-points (module docstring).
 
@@ -254,8 +247,10 @@ class _Moved:
         return getattr(self._m, name)
 
 
-class Px4Source(HilBridge):
-    """PX4 SITL as a rudder source (module docstring).
+class Px4Source(FirmwareSource):
+    """PX4 SITL as a rudder source (module docstring): the bridge (:class:`hil.bridge.HilBridge`,
+    the link) and the Offboard client (:class:`Px4Offboard`) on a
+    :class:`hil.firmware_source.FirmwareSource` (the child's life, warm-up, metrics).
 
     Parameters
     ----------
@@ -271,32 +266,31 @@ class Px4Source(HilBridge):
         take turns (``bench/px4_speed.py`` measures both ways).
     """
 
-    extra_columns = HilBridge.extra_columns + EXTRA_COLUMNS_PX4
+    name = "PX4"
+    steering_mode = "Offboard"
+    metrics_key = "px4"
+    link_kind = "px4-sim"
+    extra_columns = BRIDGE_COLUMNS + EXTRA_COLUMNS_PX4
     swallowed: tuple[type[BaseException], ...] = (ConfigError, LinkClosed)
 
     def __init__(self, firmware: str | Path | None = None, *, ulog: bool = True, config: BridgeConfig | None = None,
                  window_s: float = 0.06, window_wait_s: float = 2.0, startup_max_s: float = 120.0,
                  extra_params: dict | None = None, one_cpu: bool = False, stream: TextIO | None = None) -> None:
-        import contextlib
         from dataclasses import replace
 
+        super().__init__(one_cpu=one_cpu, startup_max_s=startup_max_s, stream=stream)
         base = config if config is not None else BridgeConfig(noise=SensorNoise())
-        cfg = replace(base, host="127.0.0.1", port=0, allow_remote=False, wait_for_peer=True,
-                      connect_timeout_s=base.connect_timeout_s or 60.0, speed_factor=math.inf)
-        super().__init__(cfg, stream=stream)
+        self.bridge_config = replace(base, host="127.0.0.1", port=0, allow_remote=False, wait_for_peer=True,
+                                     connect_timeout_s=base.connect_timeout_s or 60.0, speed_factor=math.inf)
         check_range("window_s", window_s, 0.0, 10.0, low_open=True)
         check_range("window_wait_s", window_wait_s, 0.0, 60.0, low_open=True)
-        check_range("startup_max_s", startup_max_s, 0.0, 3600.0, low_open=True)
         self.firmware_path = firmware
         self.ulog = ulog
         self.window_us = int(window_s * 1e6)
         self.window_wait_s = window_wait_s
-        self.startup_max_s = startup_max_s
         self.extra_params = dict(extra_params or {})
         self.build: Path | None = None
-        self.px4: Px4Sitl | None = None
         self.offb: Px4Offboard | None = None
-        self.startup_s: float | None = None
         self.window_waits = 0
         self.window_timeouts = 0
         self._k0 = 0
@@ -305,9 +299,11 @@ class Px4Source(HilBridge):
         self.reset_heading_jump_deg: float | None = None
         self._instance = None
         self._cpu0: float | None = None
-        self.one_cpu = one_cpu
-        self.cpu: int | None = None
-        self._stack = contextlib.ExitStack()
+
+    @property
+    def px4(self) -> Px4Sitl | None:
+        """The PX4 process (the firmware)."""
+        return self.firmware
 
     # -- RudderSource ------------------------------------------------------------------------
     def prepare(self, plant, setup):
@@ -325,97 +321,80 @@ class Px4Source(HilBridge):
             holder["sock"] = s
             return True
 
-        self._instance = claim_instance(usable=usable)
-        self._bound = holder["sock"]
+        self._instance = Px4Sitl.claim_instance(usable=usable)
+        self.link = HilBridge(self.bridge_config, stream=self.stream, listener=holder["sock"],
+                              neutral_when=self._disarmed)
+        self.reference = setup.reference
         self.offb = Px4Offboard(self._instance.n, setup.plant.speed_m_s, stream=self.stream)
-        return super().prepare(plant, setup)
+        return self.link.prepare(plant, setup)
 
-    def start(self, out_dir: Path, stop) -> None:
-        self.px4 = Px4Sitl(self.build, Path(out_dir) / "px4", self._instance, ulog=self.ulog,
-                           extra_params=self.extra_params)
+    def make_firmware(self, out_dir: Path) -> Px4Sitl:
+        fw = Px4Sitl(self.build, out_dir / "px4", self._instance, ulog=self.ulog, extra_params=self.extra_params)
         self._instance = None                              # the firmware releases it
         self.offb.open()
         self._cpu0 = time.process_time()
-        from .placement import shared_cpu
+        return fw
 
-        self.cpu = self._stack.enter_context(shared_cpu(self.one_cpu))    # PX4 inherits the mask
-        self.px4.start()
+    def connect(self, out_dir: Path, stop) -> None:
+        """Wait for PX4's simulator connection."""
         try:
-            super().start(out_dir, stop)
+            self.link.start(out_dir, stop)
         except ConfigError as exc:
-            why = self.px4.exit_reason()
+            why = self.gone()
             raise LinkClosed(f"{exc}" + (f"; {why}" if why else "")) from None
-        self.offb.set_heading(self._reference(0.0))
+        self.offb.set_heading(self.reference(0.0))
+
+    def _disarmed(self) -> bool:
+        """PX4 says (HEARTBEAT) it is disarmed: the rudder is neutral, whatever its last actuator message."""
+        return self.offb is not None and bool(self.offb.heartbeats) and not self.offb.armed
 
     def _px4_step(self, meas, k: int, last: bool) -> float:
-        ob = self.offb
-        t_usec = self._t_of(k)
-        if ob.px4_time_us is not None and self.link is not None:
+        ob, bridge = self.offb, self.link
+        t_usec = bridge.time_usec(k + self._k0)
+        if ob.px4_time_us is not None and bridge.link is not None:
             if t_usec - ob.px4_time_us > self.window_us:
                 self.window_waits += 1
                 deadline = time.monotonic() + self.window_wait_s
-                while t_usec - ob.px4_time_us > self.window_us and self.link is not None:
+                while t_usec - ob.px4_time_us > self.window_us and bridge.link is not None:
                     left = deadline - time.monotonic()
                     if left <= 0:
                         self.window_timeouts += 1
                         break
                     ob.poll(meas.t, min(left, 0.05))
                     self._check_alive()
-        if self.link is None:
-            if self.px4 is not None and self.px4.proc is not None:
-                try:
-                    self.px4.proc.wait(timeout=2.0)        # a closed link is usually PX4 gone: say how
-                except Exception:
-                    pass
+        if bridge.link is None:
+            self.gone(2.0)                                 # a closed link is usually PX4 gone: say how
             self._check_alive()
-            raise LinkClosed("PX4's simulator connection closed" + self._why())
+            why = self.gone()
+            raise LinkClosed("PX4's simulator connection closed" + (f" ({why})" if why else ""))
         shifted = _Moved(meas, self._turn, self._offset) if (self._turn, self._offset) != (0.0, (0.0, 0.0)) else meas
-        rudder = super().exchange(shifted, k + self._k0, last)
+        rudder = bridge.exchange(shifted, k + self._k0, last)
         ob.update((t_usec - 1_000_000) * 1e-6)            # PX4's time: continuous across the reset
         return rudder
 
-    def _t_of(self, k: int) -> int:
-        from .protocol import TIME_OFFSET_US
-
-        return TIME_OFFSET_US + (k + self._k0) * self._dt_us
-
-    def _why(self) -> str:
-        why = self.px4.exit_reason() if self.px4 is not None else None
-        return f" ({why})" if why else ""
-
     def _check_alive(self) -> None:
-        if self.px4 is not None and self.px4.exit_reason() is not None:
-            raise LinkClosed(f"PX4 stopped: {self.px4.exit_reason()}")
+        why = self.gone()
+        if why is not None:
+            raise LinkClosed(f"PX4 stopped: {why}")
 
     def exchange(self, meas, k: int, last: bool) -> float:
-        self.offb.set_heading(self._reference(max(0.0, float(meas.t))) - self._turn)
+        self.offb.set_heading(self.reference(max(0.0, float(meas.t))) - self._turn)
         return self._px4_step(meas, k, last)
 
-    def rudder(self, t_sim: float, limit_rad: float, sign: int) -> float:
-        """Neutral while PX4 says (HEARTBEAT) it is disarmed, whatever its last actuator message."""
-        if self.offb is not None and self.offb.heartbeats and not self.offb.armed:
-            return 0.0
-        return super().rudder(t_sim, limit_rad, sign)
+    # -- the warm-up ---------------------------------------------------------------------------
+    def steering(self) -> bool:
+        return self.offb.steering
 
-    def warmup(self, plant, stop=None) -> float:
-        """Step ``plant`` in lockstep until PX4 is armed in Offboard; returns the simulated seconds."""
-        t0 = plant.time
-        start = plant.measurement()
-        k = 0
-        while not self.offb.steering:
-            if stop is not None:
-                stop.check()
-            if plant.time - t0 > self.startup_max_s:
-                raise LinkClosed(f"PX4 not armed in Offboard after {self.startup_max_s:g} s of start-up; last "
-                                 "messages: " + "; ".join(s for _, s in self.offb.statustext[-3:]))
-            meas = plant.measurement()
-            self.offb.set_heading(self._reference(0.0) - self._turn)
-            rudder = self._px4_step(meas, k, False)
-            plant.step(rudder)
-            k += 1
-        self.startup_s = plant.time - t0
-        end = plant.measurement()
-        self._k0 += k
+    def statustext(self) -> list[tuple[float, str]]:
+        return self.offb.statustext
+
+    def warmup_exchange(self, meas, k: int) -> float:
+        self.offb.set_heading(self.reference(0.0) - self._turn)
+        return self._px4_step(meas, k, False)
+
+    def warmed_up(self, start, end, steps: int) -> None:
+        """PX4's clock goes on (the step count); its world is turned and shifted for the reset."""
+        self._k0 += steps
         # The run loop now resets the plant to ``start``: turn and shift PX4's world so that the
         # hull is where, and heads where, PX4 last saw it (without this, PX4 saw the heading jump
         # back at t = 0 by what the sea turned the hull during the start-up: 0.2-3.8 deg measured,
@@ -426,10 +405,9 @@ class Px4Source(HilBridge):
         c, s = math.cos(self._turn), math.sin(self._turn)
         p = start.pos
         self._offset = (seen.pos[0] - (c * p[0] - s * p[1]), seen.pos[1] - (s * p[0] + c * p[1]))
-        return self.startup_s
 
     def row(self, meas):
-        psi_ref, extra = super().row(meas)
+        psi_ref, extra = self.link.row(meas)
         ob = self.offb
         extra["armed"] = float(ob.armed) if ob.heartbeats else extra["armed"]
         extra.update({"px4_armed": float(ob.armed), "px4_offboard": float(ob.offboard),
@@ -439,44 +417,44 @@ class Px4Source(HilBridge):
                       "px4_time_s": (ob.px4_time_us - 1_000_000) * 1e-6 if ob.px4_time_us else math.nan})
         return psi_ref, extra
 
-    def metrics(self, wall_s: float) -> dict[str, Any]:
-        m = super().metrics(wall_s)
-        fw = self.px4
-        f = m.get("faults") or {}
-        m = {"startup_s": self.startup_s,
-             "lockstep_faults": int(sum(int(f.get(k, 0)) for k in LOCKSTEP_FAULTS) + self.window_timeouts),
-             "bridge": m,
-             "px4": {"offboard": self.offb.summary() if self.offb else None,
-                     "reset_heading_jump_deg": self.reset_heading_jump_deg,
-                     "window_waits": self.window_waits, "window_timeouts": self.window_timeouts,
-                     "instance": fw.n if fw else None, "shared_cpu": self.cpu,
-                     "cpu_s": {"px4": fw.cpu_s() if fw else None,
-                               "odrc": time.process_time() - self._cpu0 if self._cpu0 is not None else None},
-                     "firmware": None if fw is None else {
-                         "build": str(fw.build), "run_dir": str(fw.run_dir), "console": str(fw.stdout_path),
-                         "ulog": "on" if fw.ulog else "off (SDLOG_MODE -1)", "log_dir": str(fw.log_dir),
-                         "ulogs": fw.ulogs(), "exit": fw.exit_reason()}}}
-        self._metrics = m
-        return m
+    # -- metrics and the end ---------------------------------------------------------------------
+    def metrics(self, wall_s: float):
+        self._bridge_metrics = self.link.metrics(wall_s) if self.link is not None else {}
+        return super().metrics(wall_s)
 
-    def finish(self, status: str, message: str) -> None:
-        try:
-            super().finish(status, message)
-        finally:
-            try:
-                if self.px4 is not None:
-                    self.px4.stop()
-                    m = getattr(self, "_metrics", None)
-                    if m is not None and m["px4"]["firmware"] is not None:
-                        m["px4"]["firmware"]["exit"] = self.px4.exit_reason()
-                        m["px4"]["firmware"]["ulogs"] = self.px4.ulogs()
-            finally:
-                if self.offb is not None:
-                    self.offb.close()
-                if self._instance is not None:
-                    self._instance.release()
-                    self._instance = None
-                self._stack.close()
+    def link_faults(self):
+        return self._bridge_metrics.get("faults") or {}
+
+    def own_timeouts(self) -> int:
+        return self.window_timeouts
+
+    def extra_metrics(self):
+        return {"bridge": self._bridge_metrics}
+
+    def source_metrics(self):
+        fw = self.firmware
+        return {"offboard": self.offb.summary() if self.offb else None,
+                "reset_heading_jump_deg": self.reset_heading_jump_deg,
+                "window_waits": self.window_waits, "window_timeouts": self.window_timeouts,
+                "instance": fw.n if fw else None, "shared_cpu": self.cpu,
+                "cpu_s": {"px4": fw.cpu_s() if fw else None,
+                          "odrc": time.process_time() - self._cpu0 if self._cpu0 is not None else None}}
+
+    def firmware_metrics(self):
+        fw = self.firmware
+        return {"build": str(fw.build), "run_dir": str(fw.run_dir), "console": str(fw.stdout_path),
+                "ulog": "on" if fw.ulog else "off (SDLOG_MODE -1)", "log_dir": str(fw.log_dir),
+                "ulogs": fw.ulogs(), "exit": fw.exit_reason()}
+
+    def firmware_exit(self):
+        return {"exit": self.firmware.exit_reason(), "ulogs": self.firmware.ulogs()}
+
+    def close_client(self) -> None:
+        if self.offb is not None:
+            self.offb.close()
+        if self._instance is not None:
+            self._instance.release()
+            self._instance = None
 
 
 def run_px4(sc, *, firmware: str | Path | None = None, duration_s: float | None = None,
@@ -489,12 +467,6 @@ def run_px4(sc, *, firmware: str | Path | None = None, duration_s: float | None 
     lockstep before the scenario's t = 0 (``startup_s`` in ``metrics.json``), then the scenario
     with the reference as PX4's heading set-point.  Returns an :class:`odrc.run_loop.RunResult`.
     """
-    from odrc.run_loop import run_loop
-    from odrc.runner import default_out_dir, prepare_run
-
-    setup = prepare_run(sc, seed=seed, duration_s=duration_s)
-    out = Path(out_dir) if out_dir is not None else default_out_dir(sc, "px4")
     src = Px4Source(firmware, ulog=ulog, extra_params=extra_params, one_cpu=one_cpu, stream=stream)
-    return run_loop(setup, src, out_dir=out, title=f"{sc.name} / px4",
-                    labels={"scenario": sc.name, "controller": "px4", "seed": seed}, plots=plots,
-                    progress=progress, stream=stream)
+    return run_source(sc, src, "px4", duration_s=duration_s, out_dir=out_dir, seed=seed, plots=plots,
+                      progress=progress, stream=stream)

@@ -214,7 +214,6 @@ ACCEL_BITS = 0x7
 GYRO_BITS = 0x38
 MAG_BITS = 0x1C0
 BARO_BITS = 0x1A00          # abs_pressure (9), pressure_alt (11), temperature (12)
-DIFF_PRESS_BITS = 0x400
 
 
 class SensorSample:

@@ -87,11 +87,18 @@ class PolicySource:
 
 
 def _check_seed(seed: Any) -> int | None:
-    """A run seed: None, or an integer (numpy's too) in [0, 2^31 - 3] (its sensors' seed + 2 is a
-    scenario seed, at most 2^31 - 1)."""
+    """A run seed: None, or an integer (numpy's too) >= 0, as Gymnasium takes them.  A seed above
+    2^31 - 3 (its sensors' seed + 2 must be a scenario seed, at most 2^31 - 1) is folded into
+    that range by numpy's SeedSequence, so distinct large seeds stay distinct runs."""
     if isinstance(seed, np.integer):
         seed = int(seed)
-    return None if seed is None else check_range("seed", seed, 0, _SEED_HIGH, integer=True)
+    if seed is None:
+        return None
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ConfigError(f"seed = {seed!r}: expected an integer >= 0")
+    if seed <= _SEED_HIGH:
+        return seed
+    return int(np.random.SeedSequence(seed).generate_state(1, np.uint64)[0] % (_SEED_HIGH + 1))
 
 
 def _mujoco_time(n_steps: int, h: float) -> float:

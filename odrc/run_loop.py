@@ -126,11 +126,7 @@ class RudderSource(Protocol):
     time starts after it), ``exchange`` once per exchange and ``row`` for each logged one,
     then ``metrics`` and ``finish`` however the run ended.
 
-    Optional: ``warmup(plant, stop) -> float``, for a firmware that needs simulated time
-    before it steers (ArduPilot's EKF, arming).  The loop calls it after ``start``; it steps
-    the plant in lockstep and returns the simulated seconds it took (its own metrics report
-    them).  The loop then resets the plant (:meth:`odrc.plant.Plant.reset`), so the
-    scenario's t = 0 and its metrics begin with the firmware already steering.
+    ``warmup`` is optional (declared below; the loop looks it up on the source).
     """
 
     #: Columns logged after :data:`odrc.recorder.LOG_COLUMNS`.
@@ -161,6 +157,16 @@ class RudderSource(Protocol):
 
     def finish(self, status: str, message: str) -> None:
         """Release everything (links, files) and say how it ended; safe after a failed ``prepare``."""
+
+    def warmup(self, plant: Any, stop: StopRequest) -> float:
+        """Optional: the simulated seconds a firmware needs before it steers (EKF, arming).
+
+        The loop calls it after ``start``; it steps the plant in lockstep and returns the
+        simulated seconds it took (its own metrics report them).  The loop then resets the
+        plant (:meth:`odrc.plant.Plant.reset`), so the scenario's t = 0 and its metrics begin
+        with the firmware already steering.  Default, for a source without it: no warm-up, no
+        reset; the scenario starts at once (:class:`hil.firmware_source.FirmwareSource` has one).
+        """
 
 
 class RunOutcome:

@@ -1,4 +1,4 @@
-"""ArduPilot's SITL JSON protocol (hil.ardupilot_json), the firmware launcher (hil.firmware) and
+"""ArduPilot's SITL JSON protocol (hil.ardupilot_json), the firmware launcher (hil.ardupilot_firmware) and
 the GUIDED client (hil.ardupilot_gcs).
 
 The codec and lockstep tests use the real MuJoCo plant and a fake ArduPilot that speaks the
@@ -25,7 +25,7 @@ from hil.ardupilot_source import ArduPilotJsonSource, ArduPilotSource, run_ardup
 from hil.ardupilot_json import (MAGIC_16, MAGIC_32, ArduPilotJson, JsonConfig, LockstepTimeout, PwmMap,
                                 ServoPacketError, decode_state, encode_servo_packet, encode_state,
                                 parse_servo_packet)
-from hil.firmware import BOAT_PARAMS, ENV_VAR, ArduRover, claim_instance, find_ardurover
+from hil.ardupilot_firmware import BOAT_PARAMS, ENV_VAR, ArduRover, find_ardurover
 from hil.frames import quat_to_dcm, quat_to_euler
 from odrc.errors import ConfigError
 from odrc.plant import Plant
@@ -408,13 +408,13 @@ def test_boat_parameters_say_why():
 
 
 def test_parallel_runs_get_different_instances(tmp_path):
-    a, b = claim_instance(), claim_instance()
+    a, b = ArduRover.claim_instance(), ArduRover.claim_instance()
     try:
         assert a.n != b.n
     finally:
         a.release()
         b.release()
-    c = claim_instance(a.n)                             # released numbers are free again
+    c = ArduRover.claim_instance(a.n)                           # released numbers are free again
     assert c.n == a.n
     c.release()
     fw = ArduRover(tmp_path / "ardurover", tmp_path, json_port=9002, mavlink_port=5760, rate_hz=250)

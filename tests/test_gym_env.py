@@ -287,7 +287,8 @@ def test_a_blow_up_terminates_the_episode(tmp_path):
 @pytest.mark.parametrize("kwargs, message", [
     ({"scenario": "bogus"}, "scenario = 'bogus': unknown; expected a file path or one of "),
     ({"duration_s": -1}, "duration_s = -1: expected a number in (0, inf)"),
-    ({"seed": -2}, "seed = -2: expected an integer in [0, "),
+    ({"seed": -2}, "seed = -2: expected an integer >= 0"),
+    ({"seed": 1.5}, "seed = 1.5: expected an integer >= 0"),
     ({"observe_wave_state": "yes"}, "observe_wave_state = 'yes': expected true or false"),
 ])
 def test_bad_arguments_are_one_line_config_errors(kwargs, message):
@@ -311,3 +312,17 @@ def test_bad_actions_are_one_line_config_errors(action, message):
     assert str(err.value).startswith(message) and "\n" not in str(err.value)
     env.step(np.array([0.0]))                     # the episode goes on
     env.close()
+
+
+def test_large_seeds_are_folded_into_distinct_runs():
+    from odrc.gym_env import _SEED_HIGH, _check_seed
+
+    big = [2**31, 2**40 + 1, 2**63 - 1]
+    folded = [_check_seed(s) for s in big]
+    assert all(0 <= f <= _SEED_HIGH for f in folded) and len(set(folded)) == 3
+    assert _check_seed(5) == 5 and _check_seed(np.int64(2**31)) == folded[0]
+    env = HeadingControlEnv("paper", duration_s=0.2)
+    try:
+        assert env.reset(seed=2**40 + 1)[1]["seed"] == folded[1]
+    finally:
+        env.close()

@@ -219,3 +219,36 @@ def test_port_in_use_is_one_line_exit_2_and_writes_nothing(tmp_path):
     assert res.returncode == 2, res.stderr
     assert "cannot bind" in res.stderr and res.stderr.strip().count("\n") == 0
     assert not (tmp_path / "run" / "log.csv").exists()
+
+
+def test_our_autopilot_is_a_source_and_metrics_json_is_written_once(tmp_path, monkeypatch):
+    """``odrc run --controller mavlink``: the autopilot's child is part of the rudder source
+    (hil.autopilot_source.AutopilotSource), so its exit code and placement are in the metrics
+    the loop writes: metrics.json is opened for writing once, and it is what the run returned."""
+    import builtins
+
+    from hil import cli
+    from hil.autopilot_source import AutopilotSource
+    from odrc.scenario import load_scenario
+
+    assert not hasattr(cli, "_append_metrics")
+    assert not hasattr(AutopilotSource, "warmup")          # no warm-up: the scenario starts at once
+    writes = []
+    real_open = builtins.open
+
+    def counting_open(file, mode="r", *a, **kw):
+        if str(file).endswith("metrics.json") and any(c in mode for c in "wa+"):
+            writes.append(str(file))
+        return real_open(file, mode, *a, **kw)
+
+    monkeypatch.setattr(builtins, "open", counting_open)
+    out = tmp_path / "run"
+    result = cli.run_mavlink(load_scenario("paper"), duration_s=2.0, out_dir=out, seed=1, plots=False,
+                             progress=False)
+    monkeypatch.setattr(builtins, "open", real_open)
+    assert result.status == "completed"
+    assert writes == [str(out / "metrics.json")]
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["autopilot_exit_code"] == 0 and m["autopilot_cpu"] == "same" and "shared_cpu" in m
+    assert m == json.loads(json.dumps(result.metrics))
+    assert "sensor messages answered" in (out / "autopilot.log").read_text()

@@ -379,3 +379,75 @@ def test_bounded_wait_floor_is_checked():
         BridgeConfig(bounded_wait_min_s=0.0)
     # a floor above the bound is capped by it (a --bound-ms below 0.5 ms keeps working)
     assert BridgeConfig(bounded_wait_s=1e-4).bounded_wait_min_s == 5e-4
+
+
+# -- one firmware source: one definition of lockstep_faults (hil.firmware_source) ---------------
+def test_lockstep_faults_is_one_named_list_per_link_and_every_name_is_a_counter_of_that_link():
+    """``lockstep_faults`` counts the same kinds of event for PX4 and ArduPilot (timeouts, gaps,
+    lost or restarted peers, failsafes, malformed commands) by name, never "every counter":
+    statistics of a healthy lockstep and link events the lockstep does not depend on stay out."""
+    from hil.ardupilot_json import ArduPilotJson, JsonConfig
+    from hil.ardupilot_source import ArduPilotSource
+    from hil.bridge import BridgeConfig, HilBridge
+    from hil.firmware_source import LOCKSTEP_FAULTS, FirmwareSource, lockstep_faults
+    from hil.px4_source import Px4Source
+
+    bridge_faults = HilBridge(BridgeConfig(port=0)).summary()["faults"]
+    json_faults = ArduPilotJson(JsonConfig(port=0), 0.004).summary()["faults"]
+    assert set(LOCKSTEP_FAULTS["px4-sim"]) <= set(bridge_faults)
+    assert set(LOCKSTEP_FAULTS["ardupilot-json"]) <= set(json_faults)
+    assert (Px4Source.link_kind, ArduPilotSource.link_kind) == ("px4-sim", "ardupilot-json")
+    # every counter at 1: only the named ones count, plus the source's own timeouts
+    ones = {k: 1 for k, v in bridge_faults.items() if isinstance(v, int)}
+    assert lockstep_faults("px4-sim", ones) == 6
+    assert lockstep_faults("px4-sim", ones, own_timeouts=2) == 8
+    for stat in ("stale_actuators", "connections", "peers_replaced", "failsafe_steps", "unexpected_messages"):
+        assert lockstep_faults("px4-sim", {stat: 5}) == 0, stat
+    ones = {k: 1 for k in json_faults}
+    assert lockstep_faults("ardupilot-json", ones) == 7
+    for stat in ("peer_changes", "send_errors", "stale_repeats"):
+        assert lockstep_faults("ardupilot-json", {stat: 5}) == 0, stat
+    assert lockstep_faults("ardupilot-json", None) == 0
+    # one warm-up, one metrics shape for both firmwares
+    assert Px4Source.warmup is ArduPilotSource.warmup is FirmwareSource.warmup
+    assert Px4Source.finish is ArduPilotSource.finish is FirmwareSource.finish
+
+
+def test_a_firmware_source_writes_how_the_child_ended_into_the_metrics_it_returned():
+    """The shape every firmware shares: ``metrics`` gives startup_s, lockstep_faults (the one
+    definition) and the firmware's entries; ``finish`` stops the child and writes its exit into
+    that same dict (the loop writes metrics.json after finish), then closes the client."""
+    from hil.firmware_source import FirmwareSource
+
+    calls = []
+
+    class Child:
+        def exit_reason(self):
+            return "fake exited with code 0" if "stop" in calls else None
+
+        def stop(self, **kw):
+            calls.append("stop")
+
+    class Link:
+        def finish(self, status, message):
+            calls.append("link")
+
+    class Fake(FirmwareSource):
+        metrics_key, link_kind = "fake", "ardupilot-json"
+
+        def link_faults(self):
+            return {"skipped_frames": 2, "peer_changes": 7, "send_errors": 1}
+
+        def firmware_metrics(self):
+            return {"exit": self.firmware.exit_reason()}
+
+        def close_client(self):
+            calls.append("client")
+
+    src = Fake()
+    src.link, src.firmware, src.startup_s = Link(), Child(), 4.5
+    m = src.metrics(1.0)
+    assert m == {"startup_s": 4.5, "lockstep_faults": 2, "fake": {"firmware": {"exit": None}}}
+    src.finish("completed", "")
+    assert calls == ["link", "stop", "client"]
+    assert m["fake"]["firmware"]["exit"] == "fake exited with code 0"

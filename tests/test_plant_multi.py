@@ -28,7 +28,7 @@ from odrc.current import CurrentConfig
 from odrc.model import coefficient_model, printed_model
 from odrc.plant import Plant, PlantBusyError, PlantConfig, WaveConfig, fastpath, hydro, kernel, plant as plant_mod
 
-pytest.importorskip("numba")
+import numba  # noqa: E402,F401  (the test extra installs it: a missing numba fails, never skips)
 
 DEG = math.radians(1.0)
 FREQS = (0.6320, 1.0470)

@@ -17,7 +17,7 @@ import pytest
 
 from hil import protocol as P
 from hil.bridge import BridgeConfig, HilBridge
-from hil.px4_firmware import AIRFRAME, AIRFRAME_NAME, ENV_VAR, Px4Sitl, claim_instance, find_px4
+from hil.px4_firmware import AIRFRAME, AIRFRAME_NAME, ENV_VAR, Px4Sitl, find_px4
 from hil.px4_source import run_px4
 from odrc.errors import ConfigError
 from odrc.recorder import read_log
@@ -130,7 +130,7 @@ def _build():
 
 def test_run_folder_is_a_writable_copy_with_the_airframe_and_module_links(tmp_path):
     build = _build()
-    lock = claim_instance()
+    lock = Px4Sitl.claim_instance()
     try:
         fw = Px4Sitl(build, tmp_path / "px4", lock, ulog=False, extra_params={"RO_YAW_P": 2.5})
         fw.prepare_folder()
@@ -311,7 +311,7 @@ def test_tuned_px4_holds_each_heading_step_within_3_deg(tmp_path):
     t, e = log["t"], _heading_errors_deg(log)
     worst = {}
     for t_next in (50.0, 100.0 + 1e-6):
-        window = (t >= t_next - 3.0) & (t < t_next)
+        window = (t >= t_next - 3.0) & (t < t_next - 1e-6)     # the step's own row holds the next reference
         assert window.sum() > 50
         worst[t_next] = float(np.abs(e[window]).max())
     print(f"\nmax |heading error| over the 3 s before each next step (deg): {worst}")

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from hil.firmware import ENV_VAR
+from hil.ardupilot_firmware import ENV_VAR
 from odrc.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -70,8 +70,10 @@ def test_tuned_ardupilot_holds_each_heading_step(firmware, tmp_path):
     t = [float(r["t"]) for r in rows]
     err = [math.degrees(math.remainder(float(r["psi"]) - float(r["psi_ref"]), 2 * math.pi)) for r in rows]
     for t_next in (50.0, 100.0 + 1e-6):
-        last3 = [e for e, tk in zip(err, t) if t_next - 3.0 <= tk < t_next]
-        last5 = [e for e, tk in zip(err, t) if t_next - 5.0 <= tk < t_next]
+        # the row at the step itself (t = 49.99999999999 s on MuJoCo's summed clock) already
+        # holds the next reference (heading_reference.EVENT_TIME_TOLERANCE_S): not in the hold
+        last3 = [e for e, tk in zip(err, t) if t_next - 3.0 <= tk < t_next - 1e-6]
+        last5 = [e for e, tk in zip(err, t) if t_next - 5.0 <= tk < t_next - 1e-6]
         assert len(last3) > 50
         assert max(abs(e) for e in last3) < 3.0, (t_next, max(abs(e) for e in last3))
         assert abs(sum(last5) / len(last5)) < 1.5, (t_next, sum(last5) / len(last5))

@@ -32,13 +32,12 @@ from pathlib import Path
 
 from odrc.errors import ConfigError, check_range
 
-from .child_process import FirmwareProcess, InstanceLock, firmware_location
-from .child_process import claim_instance as claim_lock
+from .child_process import FirmwareProcess, firmware_location
 
 ENV_VAR = "ODRC_ARDUPILOT_ROVER"
 #: The project's own boat parameters (package data).
 BOAT_PARAMS = Path(__file__).resolve().parent / "params" / "ardurover-boat.parm"
-#: Instances tried by :func:`claim_instance` (ports 9003 + 10 N etc. stay below 65535).
+#: Instances tried by :meth:`ArduRover.claim_instance` (ports 9003 + 10 N etc. stay below 65535).
 MAX_INSTANCE = 200
 
 
@@ -72,11 +71,6 @@ def rover_defaults_for(binary: Path) -> Path | None:
         if cand.is_file():
             return cand
     return None
-
-
-def claim_instance(first: int = 0) -> InstanceLock:
-    """The lowest ardurover instance number >= ``first`` that no other odrc run holds."""
-    return claim_lock("ardurover", MAX_INSTANCE, first)
 
 
 @dataclass(frozen=True)
@@ -155,6 +149,8 @@ class ArduRover(FirmwareProcess):
 
     name = "ardurover"
     console_label = "stderr line"
+    kind = "ardurover"
+    max_instance = MAX_INSTANCE
 
     @property
     def stdout_path(self) -> Path:
@@ -169,7 +165,7 @@ class ArduRover(FirmwareProcess):
         if self.proc is not None:
             return self
         self.run_dir.mkdir(parents=True, exist_ok=True)
-        self.instance = claim_instance()
+        self.instance = self.claim_instance()
         cmd = self.command(self.instance.n)
         (self.run_dir / "ardurover.cmd").write_text(" ".join(cmd) + "\n")
         try:

@@ -310,6 +310,7 @@ class MavlinkAutopilot:
         from odrc.stop import Terminated, signals_raise
 
         code = EXIT_OK
+        fatal = None
         try:
             with signals_raise():
                 if cfg.gcs is not None:
@@ -336,7 +337,7 @@ class MavlinkAutopilot:
             self._say(str(exc))
             code = EXIT_FAILED
         except ControllerError as exc:
-            self._say(f"error: {exc}")
+            fatal = f"error: {exc}"
             code = EXIT_FAILED
         finally:
             if self.link is not None:
@@ -346,6 +347,8 @@ class MavlinkAutopilot:
             self._say(f"{self.sensor_messages} sensor messages answered, {self.updates} control updates; "
                       f"link: {self.stats.messages_received} received, {self.stats.parse_faults} parse faults, "
                       f"{self.stats.bad_signature + self.stats.unsigned_rejected} signature faults")
+            if fatal is not None:
+                self._say(fatal)        # last: the bridge reports the child's last line as why it ended
         return code
 
     def _loop(self) -> int:

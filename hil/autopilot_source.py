@@ -19,6 +19,7 @@ from typing import Any, Sequence, TextIO
 from .bridge import BridgeConfig, HilBridge
 from .child_process import FirmwareProcess
 from .firmware_source import ChildSource
+from .link import LinkClosed
 
 
 class AutopilotProcess(FirmwareProcess):
@@ -71,7 +72,7 @@ class AutopilotSource(ChildSource):
         self.autopilot_cpu = autopilot_cpu
         self.link = HilBridge(config, stream=self.stream, on_open=self._start_child)
         self.extra_columns = self.link.extra_columns
-        self.swallowed = self.link.swallowed
+        self.swallowed = tuple(self.link.swallowed) + (LinkClosed,)
 
     def prepare(self, plant, setup):
         return self.link.prepare(plant, setup)
@@ -95,7 +96,14 @@ class AutopilotSource(ChildSource):
         self.firmware.start()
 
     def exchange(self, meas, k: int, last: bool) -> float:
-        return self.link.exchange(meas, k, last)
+        rudder = self.link.exchange(meas, k, last)
+        if self.link.link is None and not last:
+            # the autopilot closed the link: if it exited (its controller failed, say), the run
+            # ends with status error and its last line, as a failing in-process controller does
+            why = self.gone(2.0)
+            if why is not None:
+                raise LinkClosed(why)
+        return rudder
 
     def row(self, meas):
         return self.link.row(meas)

@@ -367,7 +367,7 @@ def run_mavlink(scenario, *, state: str = "truth", duration_s: float | None = No
         if controller is not None:
             raise ConfigError(f"controller = {controller!r}: expected one of {AUTOPILOT_NAMES.accepted_text()}")
         name = "odrc"
-    check_controllers([name])       # a plug-in that does not load is refused here, not in the child
+    check_controllers([name], [scenario])    # a bad plug-in is refused here, not in the child
     out = Path(out_dir) if out_dir is not None else default_out_dir(scenario, f"mavlink-{state}")
     out.mkdir(parents=True, exist_ok=True)
     sc_path = write_scenario_json(scenario, out / "scenario.json")

@@ -404,3 +404,25 @@ def test_the_frozen_contract_is_what_the_docs_say():
     page = (Path(__file__).resolve().parents[1] / "docs" / "your-controller.md").read_text()
     for name in GIVEN_ARGUMENTS:
         assert f"| `{name}` |" in page, name
+
+
+def test_over_mavlink_a_failing_controller_ends_the_run_as_in_process(plugdir, in_process):
+    """Our autopilot runs the plug-in in a child process: a NaN command ends the child with one
+    error line, and the run with status error and that line, its rows kept (exit 1)."""
+    out = in_process("run", "--scenario", "paper", "--controller", "mavlink", "--autopilot-controller",
+                     "myplug:ReturnsNaN", "--duration", "3", "--out", "run", "--no-plots", "--quiet")
+    assert out.returncode == 1, out.stderr
+    m = json.loads((plugdir / "run" / "metrics.json").read_text())
+    assert m["status"] == "error" and m["autopilot_exit_code"] == 1
+    assert ("odrc autopilot: error: controller 'myplug:ReturnsNaN' returned rudder command nan at t = 1.000 s"
+            in m["message"])
+    assert 20 <= m["rows"] <= 30                               # the rows up to t = 1 s are kept
+
+
+def test_over_mavlink_bad_options_are_refused_before_the_child_starts(plugdir, in_process):
+    (plugdir / "s.toml").write_text('[run]\ncontroller = "myplug:Proportional"\n[controller]\ngian = 3.0\n')
+    out = in_process("run", "--scenario", "s.toml", "--controller", "mavlink", "--duration", "1", "--out", "run")
+    assert out.returncode == 2
+    assert one_error_line(out) == ("odrc: error: myplug:Proportional.gian = 3.0: unknown option; accepted: gain, "
+                                   "bias_rad")
+    assert not (plugdir / "run").exists()

@@ -45,7 +45,7 @@ from dataclasses import dataclass, field
 from typing import Any, TextIO
 
 from odrc.controllers.base import ControllerError, checked_command
-from odrc.controllers.registry import AUTOPILOT_NAMES
+from odrc.controllers.registry import AUTOPILOT_NAMES, check_name
 from odrc.errors import ConfigError
 
 from . import protocol as P
@@ -87,9 +87,7 @@ class AutopilotConfig:
     def __post_init__(self) -> None:
         if self.state not in STATES:
             raise ConfigError(f"state = {self.state!r}: expected one of {', '.join(STATES)}")
-        if self.controller not in AUTOPILOT_CONTROLLERS:
-            raise ConfigError(f"controller = {self.controller!r}: expected one of "
-                              f"{AUTOPILOT_CONTROLLERS.accepted_text()}")
+        check_name("controller", self.controller, AUTOPILOT_CONTROLLERS)
         if not is_loopback(self.host) and not self.allow_remote:
             raise ConfigError(f"--connect address {self.host!r} is not a loopback address; pass --allow-remote "
                               "to connect to a simulator on another machine")

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any, Sequence, TextIO
 
 from odrc.cli_common import PeerPilot, add_scenario_argument, check_controllers, check_duration, report_errors
-from odrc.controllers.registry import AUTOPILOT_NAMES
+from odrc.controllers.registry import AUTOPILOT_NAMES, check_name
 from odrc.errors import ConfigError
 
 from .placement import AUTOPILOT_CPU_CHOICES, check_autopilot_cpu
@@ -365,7 +365,7 @@ def run_mavlink(scenario, *, state: str = "truth", duration_s: float | None = No
     name = controller or scenario.sections["run"]["controller"]
     if name not in AUTOPILOT_NAMES:
         if controller is not None:
-            raise ConfigError(f"controller = {controller!r}: expected one of {AUTOPILOT_NAMES.accepted_text()}")
+            check_name("controller", controller, AUTOPILOT_NAMES)
         name = "odrc"
     check_controllers([name], [scenario])    # a bad plug-in is refused here, not in the child
     out = Path(out_dir) if out_dir is not None else default_out_dir(scenario, f"mavlink-{state}")

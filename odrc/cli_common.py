@@ -33,8 +33,10 @@ def parse_list(option: str, text: str, accepted: Iterable[str] | None = None) ->
         accepted = accepted if isinstance(accepted, tuple) else tuple(accepted)
         for item in items:
             if item not in accepted:   # a registry Names tuple also takes MODULE:ATTR
-                listed = accepted.accepted_text() if hasattr(accepted, "accepted_text") else ", ".join(accepted)
-                raise ConfigError(f"{option} = {text!r}: {item!r} is not accepted; expected names from {listed}")
+                from .controllers.registry import accepted_text
+
+                raise ConfigError(f"{option} = {text!r}: {item!r} is not accepted; expected names from "
+                                  f"{accepted_text(accepted)}")
     return items
 
 

@@ -21,7 +21,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .controllers.registry import CONTROLLER_NAMES
+from .controllers.registry import CONTROLLER_NAMES, check_name
 from .errors import ConfigError, check_range, range_text
 
 if sys.version_info >= (3, 11):
@@ -77,9 +77,7 @@ def _dof(key, v):
 
 def _controller_name(key, v):
     """A controller name of the registry, or ``MODULE:ATTR`` (checked for syntax; imported at run time)."""
-    if not isinstance(v, str) or v not in CONTROLLER_NAMES:
-        raise ConfigError(f"{key} = {v!r}: expected one of {CONTROLLER_NAMES.accepted_text()}")
-    return v
+    return check_name(key, v, CONTROLLER_NAMES)
 
 
 def _controller_table(raw: Any) -> dict[str, Any]:

@@ -205,12 +205,24 @@ MANOEUVRE_NAMES: Names = names(kind=MANOEUVRE)
 AUTOPILOT_NAMES: Names = names(on_autopilot=True)
 
 
+def accepted_text(accepted: tuple[str, ...]) -> str:
+    """The names of ``accepted``, comma-separated (``or MODULE:ATTR`` for a :class:`Names`
+    that takes import paths): the one way every error message lists controller names."""
+    return accepted.accepted_text() if isinstance(accepted, Names) else ", ".join(accepted)
+
+
+def check_name(field: str, name: object, accepted: tuple[str, ...], expected: str = "one of") -> str:
+    """``name`` if ``accepted`` takes it, else :class:`ConfigError`
+    ``<field> = <name>: expected <expected> <the accepted names>`` (one line)."""
+    if not isinstance(name, str) or name not in accepted:
+        raise ConfigError(f"{field} = {name!r}: expected {expected} {accepted_text(accepted)}")
+    return name
+
+
 def spec_of(name: str, accepted: tuple[str, ...] = CONTROLLER_NAMES) -> ControllerSpec:
     """The entry of ``name`` (a registered name, or ``MODULE:ATTR`` if ``accepted`` takes
     import paths: imported here), or a :class:`ConfigError` that lists the ``accepted`` names."""
-    if name not in accepted:
-        text = accepted.accepted_text() if isinstance(accepted, Names) else ", ".join(accepted)
-        raise ConfigError(f"controller = {name!r}: expected one of {text}")
+    check_name("controller", name, accepted)
     if name in REGISTRY:
         return REGISTRY[name]
     from .plugins import spec_of_import_path

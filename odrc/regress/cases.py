@@ -20,7 +20,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
-from ..controllers.registry import CLOSED_LOOP, is_manoeuvre, names
+from ..controllers.registry import CLOSED_LOOP, check_name, is_manoeuvre, names
 from ..errors import ConfigError
 from ..scenario import Scenario, load_scenario, shipped_scenarios
 from .baselines import baseline_path, load_baseline
@@ -60,10 +60,7 @@ def accept_controller(name: str, runners: Runners | None = None, where: str = "-
     """
     accepted = names(kind=CLOSED_LOOP, in_process=True)
     accepted += tuple(n for n in (runners or {}) if n not in accepted)
-    if name not in accepted:
-        text = accepted.accepted_text() if hasattr(accepted, "accepted_text") else ", ".join(accepted)
-        raise ConfigError(f"{where} = {name!r}: expected a closed-loop controller, one of {text}")
-    return name
+    return check_name(where, name, accepted, "a closed-loop controller, one of")
 
 
 def baseline_files(baseline_dir: str | Path) -> dict[tuple[str, str], Path]:

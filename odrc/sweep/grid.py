@@ -13,7 +13,7 @@ import math
 from dataclasses import dataclass
 from typing import Sequence
 
-from ..controllers.registry import CLOSED_LOOP_NAMES
+from ..controllers.registry import CLOSED_LOOP_NAMES, accepted_text
 from ..errors import ConfigError
 
 #: Decimals grid values are rounded to, so that 0:1:0.1 gives 0.3 and not 0.30000000000000004.
@@ -130,7 +130,7 @@ class Grid:
         for c in self.controllers:
             if c not in accepted:
                 raise ConfigError(f"--controllers: {c!r} is not accepted; expected names from "
-                                  f"{', '.join(accepted)}")
+                                  f"{accepted_text(accepted)}")
         if not self.controllers:
             raise ConfigError("--controllers: empty; expected at least one controller")
         if not (math.isfinite(self.duration_s) and self.duration_s > 0):

@@ -39,7 +39,8 @@ from .scenario import Scenario, load_scenario
 from .scenario_objects import exosystem_state_of
 from .stop import StopRequest
 
-__all__ = ["ENV_ID", "HeadingControlEnv", "PolicySource", "OBSERVATION_NAMES", "register"]
+__all__ = ["ENV_ID", "HeadingControlEnv", "PolicySource", "OBSERVATION_NAMES", "WAVE_STATES", "WaveEstimate",
+           "register"]
 
 #: The id under which :func:`register` puts the environment.
 ENV_ID = "odrc/HeadingControl-v0"
@@ -84,6 +85,38 @@ class PolicySource:
 
     def finish(self, status: str, message: str) -> None:
         pass
+
+
+#: What ``observe_wave_state`` may append: nothing, the true exosystem state, the observer's estimate.
+WAVE_STATES = ("none", "true", "observer")
+
+
+class WaveEstimate:
+    """The ODRC observer's wave state estimate w_hat (28), from the measurements of a run.
+
+    d over each control interval from the residual of rows 1-2 of (7), the difference form
+    (:class:`odrc.controllers.observer.ResidualDisturbance`), then the observer's exact ZOH step
+    (:class:`odrc.controllers.observer.WaveObserver`): what ``odrc``'s controller computes
+    from the same measurements.  Called once per measurement (a repeated time is not a step).
+    """
+
+    def __init__(self, design: Any, dt: float) -> None:
+        from .controllers.observer import ResidualDisturbance, WaveObserver
+
+        self._residual = ResidualDisturbance(design.model, design.D)
+        self._observer = WaveObserver(design.F, design.H, design.L, dt)
+        self._prev: tuple[float, float, float] | None = None
+        self._t: float | None = None
+
+    def __call__(self, meas: Any) -> np.ndarray:
+        s1 = (float(meas.v), float(meas.r), float(meas.rudder))
+        t = float(meas.t)
+        if self._prev is not None and t > self._t:
+            h = t - self._t
+            self._observer.step(self._residual.over_interval(h, self._prev, s1, False), h)
+        if self._t is None or t > self._t:
+            self._prev, self._t = s1, t
+        return self._observer.w_hat.copy()
 
 
 def _check_seed(seed: Any) -> int | None:
@@ -138,9 +171,10 @@ class HeadingControlEnv(gymnasium.Env):
     seed : int, optional
         Run seed of the first episode if the first ``reset`` gives none; None: the
         scenario's own seeds (the run ``odrc run`` makes without ``--seed``).
-    observe_wave_state : bool
-        Append the true wave exosystem state w (what ``odrc-oracle`` is handed) to the
-        observation.
+    observe_wave_state : bool or {"true", "observer"}
+        Append a wave exosystem state to the observation: ``"observer"``, the estimate w_hat of
+        the ODRC design's Luenberger observer (28), driven by the measurement as ``odrc``
+        drives its own; ``True`` or ``"true"``, the true w (what ``odrc-oracle`` is handed).
 
     Attributes
     ----------
@@ -171,18 +205,22 @@ class HeadingControlEnv(gymnasium.Env):
     metadata = {"render_modes": []}
 
     def __init__(self, scenario: str | Path | Scenario = "paper", duration_s: float | None = None,
-                 seed: int | None = None, observe_wave_state: bool = False) -> None:
+                 seed: int | None = None, observe_wave_state: bool | str = False) -> None:
         super().__init__()
         self._sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
         if duration_s is not None:
             duration_s = check_range("duration_s", duration_s, 0.0, None, low_open=True)
         seed = _check_seed(seed)
-        if not isinstance(observe_wave_state, (bool, np.bool_)):
-            raise ConfigError(f"observe_wave_state = {observe_wave_state!r}: expected true or false")
+        if isinstance(observe_wave_state, (bool, np.bool_)):
+            observe_wave_state = "true" if observe_wave_state else "none"
+        if observe_wave_state not in WAVE_STATES:
+            raise ConfigError(f"observe_wave_state = {observe_wave_state!r}: expected false, true, or one of "
+                              f"{', '.join(WAVE_STATES)}")
+        self.wave_state_kind = str(observe_wave_state)
         self._duration_s = duration_s
         self._seed0 = seed
         self._first_reset = True
-        self._observe_wave = bool(observe_wave_state)
+        self._observe_wave = self.wave_state_kind != "none"
         setup = prepare_run(self._sc, seed=seed, duration_s=duration_s)
         self._cached: tuple[int | None, RunSetup] = (seed, setup)
         pcfg = setup.plant
@@ -259,7 +297,13 @@ class HeadingControlEnv(gymnasium.Env):
             run.close()
             raise
         self._run, self.setup = run, setup
-        self._wave_state = exosystem_state_of(run.plant, setup.sea) if self._grid.size else None
+        if not self._grid.size:
+            self._wave_state = None
+        elif self.wave_state_kind == "observer":
+            self._wave_state = WaveEstimate(setup.design, setup.control_dt_s)
+        else:
+            true_state = exosystem_state_of(run.plant, setup.sea)
+            self._wave_state = lambda meas: true_state()
         if self._wave_state is not None:
             self._slots = np.array([int(np.argmin(np.abs(self._grid - w))) for w in setup.sea.omega], dtype=int)
         obs, self._f, psi_ref = self._observe(run.measurement)
@@ -349,7 +393,7 @@ class HeadingControlEnv(gymnasium.Env):
         if self._wave_state is not None:
             n = self._grid.size
             w = np.zeros(2 * n)
-            state = np.asarray(self._wave_state(), float)
+            state = np.asarray(self._wave_state(meas), float)
             m = state.size // 2
             w[self._slots] = state[:m]
             w[n + self._slots] = state[m:]

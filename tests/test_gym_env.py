@@ -289,7 +289,8 @@ def test_a_blow_up_terminates_the_episode(tmp_path):
     ({"duration_s": -1}, "duration_s = -1: expected a number in (0, inf)"),
     ({"seed": -2}, "seed = -2: expected an integer >= 0"),
     ({"seed": 1.5}, "seed = 1.5: expected an integer >= 0"),
-    ({"observe_wave_state": "yes"}, "observe_wave_state = 'yes': expected true or false"),
+    ({"observe_wave_state": "yes"}, "observe_wave_state = 'yes': expected false, true, or one of none, true, "
+                                    "observer"),
 ])
 def test_bad_arguments_are_one_line_config_errors(kwargs, message):
     with pytest.raises(ConfigError) as err:
@@ -326,3 +327,25 @@ def test_large_seeds_are_folded_into_distinct_runs():
         assert env.reset(seed=2**40 + 1)[1]["seed"] == folded[1]
     finally:
         env.close()
+
+
+def test_the_observer_wave_state_is_odrcs_estimate_and_converges_to_the_true_one():
+    """Same seed and actions, one env observing the true w, one the observer's w_hat: w_hat starts
+    at 0 and tracks w once the observer has converged (its poles are placed for a few periods)."""
+    from odrc.gym_env import WAVE_STATES
+
+    assert WAVE_STATES == ("none", "true", "observer")
+    true_env = HeadingControlEnv("paper", duration_s=60.0, observe_wave_state="true")
+    est_env = HeadingControlEnv("paper", duration_s=60.0, observe_wave_state="observer")
+    try:
+        actions = [np.array([0.1 * math.sin(0.3 * k * 0.04)]) for k in range(1500)]
+        true_obs = _episode(true_env, actions, seed=5)[0][:, 5:]
+        est_obs = _episode(est_env, actions, seed=5)[0][:, 5:]
+    finally:
+        true_env.close()
+        est_env.close()
+    assert true_obs.shape == est_obs.shape and np.all(est_obs[0] == 0.0)
+    late = slice(len(true_obs) // 2, None)                       # the last 30 s
+    err = np.linalg.norm(est_obs[late] - true_obs[late]) / np.linalg.norm(true_obs[late])
+    early = np.linalg.norm(est_obs[:25] - true_obs[:25]) / np.linalg.norm(true_obs[:25])
+    assert err < 0.1 and early > 0.5, (err, early)

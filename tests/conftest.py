@@ -40,3 +40,17 @@ def zigzag(angle: float, turn_sign: float):
             state["s"] = 1.0
         return state["s"] * angle
     return logic
+
+
+def random_log_rows(n: int = 3001, seed: int = 4):
+    """Rows for a recorder test: (t, the measurement columns, psi_ref, psi_i, rudder_cmd, Q, R),
+    values over 15 decades so that any loss of bits between the record and the metrics shows."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) * 0.04
+    cols = {k: rng.standard_normal(n) * 10.0 ** rng.integers(-12, 3, n) for k in
+            ("x", "y", "z", "roll", "pitch", "psi", "u", "v", "r", "rudder", "wave_d", "current_n", "current_e",
+             "w", "p", "q")}
+    psi_ref = np.where(t > 50, 0.5, 0.0)
+    psi_i = np.cumsum(rng.standard_normal(n)) * 1e-3
+    rudder_cmd = np.clip(rng.standard_normal(n), -0.6, 0.6)
+    return t, cols, psi_ref, psi_i, rudder_cmd, np.diag([1.0, 2.0, 3.0, 0.5]), 7.0

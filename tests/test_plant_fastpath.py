@@ -362,8 +362,10 @@ def test_python_previous_callback_falls_back_to_python():
     assert (got.psi, got.v, got.r, got.wave_d) == (ref.psi, ref.v, ref.r, ref.wave_d)
 
 
-def test_c_previous_callback_gets_the_other_data():
-    """A C (ctypes) callback installed before is called from C for any other MjData."""
+@pytest.mark.parametrize("callback", ["compiled", "python"])
+def test_c_previous_callback_gets_the_other_data(callback):
+    """A C (ctypes) callback installed before gets any other MjData: called from C by the
+    compiled callback, through ctypes by a Python plant alone."""
     seen = []
     proto = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)
     c_prev = proto(lambda m, d: seen.append(d))
@@ -371,8 +373,11 @@ def test_c_previous_callback_gets_the_other_data():
     od = mujoco.MjData(other)
     mujoco.set_mjcb_control(c_prev)
     try:
-        with Plant(PlantConfig(printed_model(), callback="compiled")) as plant:
-            assert plant._hydro.compiled_active
+        with Plant(PlantConfig(printed_model(), callback=callback)) as plant:
+            if callback == "compiled":
+                assert plant._hydro.compiled_active
+            else:
+                assert mujoco.get_mjcb_control() is plant._hydro.callback
             plant.step(0.1, 10)
             assert not seen
             mujoco.mj_step(other, od)

@@ -349,25 +349,6 @@ def test_other_data_reach_the_foreign_c_callback(mode):
         mujoco.set_mjcb_control(None)
 
 
-def test_a_python_plant_alone_passes_other_data_to_a_foreign_c_callback():
-    seen = []
-    proto = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)
-    c_prev = proto(lambda m, d: seen.append(d))
-    other = mujoco.MjModel.from_xml_string(EMPTY_XML)
-    od = mujoco.MjData(other)
-    mujoco.set_mjcb_control(c_prev)
-    try:
-        with Plant(PlantConfig(printed_model(), callback="python")) as plant:
-            assert mujoco.get_mjcb_control() is plant._hydro.callback
-            plant.step(0.1, 10)
-            assert not seen
-            mujoco.mj_step(other, od)
-            assert seen and set(seen) == {od._address}
-        assert mujoco.get_mjcb_control() is c_prev
-    finally:
-        mujoco.set_mjcb_control(None)
-
-
 def test_compiling_while_plants_are_active():
     """Plants are built at any time (the hull is compiled once per process and copied).  A
     foreign compile runs under the C callback and is refused, one line, under a Python one."""

@@ -51,16 +51,10 @@ def test_a_run_in_memory_is_the_run_with_files_minus_the_files(tmp_path, monkeyp
 
 
 def test_the_recorder_in_memory_computes_the_metrics_of_the_values_recorded(tmp_path):
-    rng = np.random.default_rng(4)
+    from conftest import random_log_rows
+
     n = 3001                                           # more rows than the first allocation
-    t = np.arange(n) * 0.04
-    cols = {k: rng.standard_normal(n) * 10.0 ** rng.integers(-12, 3, n) for k in
-            ("x", "y", "z", "roll", "pitch", "psi", "u", "v", "r", "rudder", "wave_d", "current_n", "current_e",
-             "w", "p", "q")}
-    psi_ref = np.where(t > 50, 0.5, 0.0)
-    psi_i = np.cumsum(rng.standard_normal(n)) * 1e-3
-    rudder_cmd = np.clip(rng.standard_normal(n), -0.6, 0.6)
-    Q, R = np.diag([1.0, 2.0, 3.0, 0.5]), 7.0
+    t, cols, psi_ref, psi_i, rudder_cmd, Q, R = random_log_rows(n)
     recs = [RunRecorder(out, Q=Q, R=R, rudder_limit_rad=0.6, physics_dt_s=0.004, extra_columns=("k",))
             for out in (None, tmp_path)]
     assert recs[0].in_memory and recs[0].log_path is None and not recs[1].in_memory

@@ -255,16 +255,10 @@ def test_metrics_read_back_from_the_log_are_those_of_the_values_logged(tmp_path)
 
     from odrc.recorder import RunRecorder
 
-    rng = np.random.default_rng(4)
+    from conftest import random_log_rows
+
     n = 3001
-    t = np.arange(n) * 0.04
-    cols = {k: rng.standard_normal(n) * 10.0 ** rng.integers(-12, 3, n) for k in
-            ("x", "y", "z", "roll", "pitch", "psi", "u", "v", "r", "rudder", "wave_d", "current_n", "current_e",
-             "w", "p", "q")}
-    psi_ref = np.where(t > 50, 0.5, 0.0)
-    psi_i = np.cumsum(rng.standard_normal(n)) * 1e-3
-    rudder_cmd = np.clip(rng.standard_normal(n), -0.6, 0.6)
-    Q, R = np.diag([1.0, 2.0, 3.0, 0.5]), 7.0
+    t, cols, psi_ref, psi_i, rudder_cmd, Q, R = random_log_rows(n)
     rec = RunRecorder(tmp_path, Q=Q, R=R, rudder_limit_rad=0.6, physics_dt_s=0.004)
     for i in range(n):
         meas = SimpleNamespace(t=float(t[i]), **{k: float(v[i]) for k, v in cols.items()})

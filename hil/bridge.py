@@ -70,7 +70,7 @@ from . import protocol as P
 from .frames import GeoOrigin
 from .link import (LINK_ID_BRIDGE, LinkClosed, LinkStats, MavlinkLink, TlogWriter, is_loopback, new_mavlink,
                    tcp_listen)
-from .sensors import EARTH_FIELD, MagneticField, SensorNoise, SensorRates, SensorSuite
+from .sensors import MagneticField, SensorNoise, SensorRates, SensorSuite, mag_field_for
 
 LOCKSTEP_MODES = ("strict", "bounded", "off")
 FAILSAFES = ("neutral", "hold")
@@ -103,7 +103,9 @@ class BridgeConfig:
         (and handle the SET_MESSAGE_INTERVAL requests sent with it) before step 0.
     channels : steering / throttle channel mapping.
     log_period_s : a log row every this much simulated time (None: the scenario's control period).
-    noise, rates, mag_field, origin : sensor synthesis (:mod:`hil.sensors`).
+    noise, rates, mag_field, origin : sensor synthesis (:mod:`hil.sensors`).  ``mag_field`` None (the
+        default) is the field PX4's EKF2 expects at ``origin``: PX4's own world-magnetic-model table
+        there (:func:`hil.sensors.px4_table_field`); a :class:`MagneticField` is sent as given.
     signing_key : 32-byte MAVLink 2 key; then everything sent is signed and unsigned input refused.
     tlog : write ``link.tlog`` in the output folder.
     system_id, component_id : our MAVLink address (Gazebo-classic uses 1/200).
@@ -135,7 +137,7 @@ class BridgeConfig:
     log_period_s: float | None = None
     noise: SensorNoise = field(default_factory=SensorNoise)
     rates: SensorRates = field(default_factory=SensorRates)
-    mag_field: MagneticField = EARTH_FIELD
+    mag_field: MagneticField | str | None = None
     origin: GeoOrigin = field(default_factory=GeoOrigin)
     signing_key: bytes | None = None
     tlog: bool = True
@@ -166,6 +168,8 @@ class BridgeConfig:
             raise ConfigError(f"speed_factor = {self.speed_factor!r}: expected a number > 0 (inf = unpaced)")
         if self.log_period_s is not None:
             check_range("log_period_s", self.log_period_s, 0.0, 3600.0, low_open=True)
+        if self.mag_field is not None:       # "px4", "wmm", "N,E,D" or a MagneticField: checked here
+            object.__setattr__(self, "mag_field", mag_field_for(self.mag_field, self.origin))
 
 
 @dataclass
@@ -618,7 +622,8 @@ class HilBridge:
         self._sign = P.steering_sign(setup.design.model)
         self._reference = setup.reference
         cfg, seed = self.cfg, setup.seeds["sensors"]
-        self.sensors = SensorSuite(pcfg.physics_dt_s, noise=cfg.noise, rates=cfg.rates, mag_field=cfg.mag_field,
+        self.mag_field = mag_field_for(cfg.mag_field, cfg.origin)
+        self.sensors = SensorSuite(pcfg.physics_dt_s, noise=cfg.noise, rates=cfg.rates, mag_field=self.mag_field,
                                    origin=cfg.origin, seed=0 if seed is None else seed, baro=cfg.baro)
         log_period = cfg.log_period_s or setup.control_dt_s
         self.open()
@@ -673,9 +678,10 @@ class HilBridge:
         """The bridge's entries of ``metrics.json``: configuration, link statistics, faults."""
         cfg = self.cfg
         summary = self.summary()
+        field_ = getattr(self, "mag_field", None) or mag_field_for(cfg.mag_field, cfg.origin)
         return {"lockstep": cfg.lockstep, "steering_sign": getattr(self, "_sign", None),
                 "round_trips_per_s": summary["round_trips"] / wall_s if wall_s > 0 else None,
-                "mag_field_ned_gauss": list(cfg.mag_field.ned_gauss), "mag_field_source": cfg.mag_field.source,
+                "mag_field_ned_gauss": list(field_.ned_gauss), "mag_field_source": field_.source,
                 "origin": {"lat_deg": cfg.origin.lat_deg, "lon_deg": cfg.origin.lon_deg, "name": cfg.origin.name},
                 "signing": cfg.signing_key is not None, **summary}
 

@@ -73,16 +73,6 @@ def write_scenario_json(sc, path: str | Path) -> Path:
 
 
 # -- option parsing helpers -------------------------------------------------------------------
-def _triple(text: str, name: str) -> tuple[float, float, float]:
-    try:
-        vals = tuple(float(x) for x in text.split(","))
-    except ValueError:
-        vals = ()
-    if len(vals) != 3 or not all(math.isfinite(v) for v in vals):
-        raise ConfigError(f"{name} = {text!r}: expected three numbers N,E,D")
-    return vals  # type: ignore[return-value]
-
-
 def _origin(text: str):
     from .frames import GeoOrigin
 
@@ -108,12 +98,13 @@ def _signing(args) -> bytes | None:
     return load_signing_key(args.signing_key) if args.signing_key else None
 
 
-def _mag(args):
-    from .sensors import EARTH_FIELD, MagneticField
+def _mag(args, default: str = "px4"):
+    """``--mag-field``: px4 (PX4's own table at ``--origin``), wmm (WMM2025 at Monterey Bay) or N,E,D."""
+    from .frames import GeoOrigin
+    from .sensors import mag_field_for
 
-    if not args.mag_field:
-        return EARTH_FIELD
-    return MagneticField(_triple(args.mag_field, "--mag-field"), "given with --mag-field")
+    origin = _origin(args.origin) if getattr(args, "origin", None) else GeoOrigin()
+    return mag_field_for(args.mag_field or default, origin)
 
 
 def _spin(args) -> float:
@@ -132,8 +123,10 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steering-channel", type=int, default=0, metavar="I",
                    help="index of steering in HIL_ACTUATOR_CONTROLS.controls (default 0: PWM_MAIN_FUNC1 = 201)")
     p.add_argument("--steering-reversed", action="store_true", help="negate the steering (like PWM_MAIN_REV bit)")
-    p.add_argument("--mag-field", default=None, metavar="N,E,D",
-                   help="geomagnetic field in gauss, NED (default: WMM2025 at Monterey Bay, 2026.0)")
+    p.add_argument("--mag-field", default=None, metavar="px4|wmm|N,E,D",
+                   help="geomagnetic field: px4 = PX4's own world-magnetic-model table at --origin (what its "
+                        "EKF2 expects; default of odrc hil), wmm = WMM2025 at Monterey Bay, 2026.0 (default of "
+                        "odrc autopilot, whose estimator adds its declination), or N,E,D in gauss")
     p.add_argument("--spin-us", type=float, default=0.0, metavar="US",
                    help="busy-poll the link this long before sleeping (lower lockstep latency on VMs, more CPU)")
 
@@ -290,7 +283,7 @@ def autopilot_config_from_args(args, sc) -> Any:
     return AutopilotConfig(host=host, port=port, allow_remote=args.allow_remote, controller=name, state=args.state,
                            auto_arm=not args.no_arm, connect_timeout_s=args.connect_timeout,
                            idle_timeout_s=args.idle_timeout, gcs=gcs, gcs_bind=args.gcs_bind,
-                           signing_key=_signing(args), channels=_channels(args), mag_field=_mag(args),
+                           signing_key=_signing(args), channels=_channels(args), mag_field=_mag(args, "wmm"),
                            spin_s=_spin(args))
 
 
@@ -354,7 +347,7 @@ def run_mavlink(scenario, *, state: str = "truth", duration_s: float | None = No
     from .bridge import BridgeConfig, raise_no_client
     from .firmware_source import run_source
     from .link import load_signing_key
-    from .sensors import SensorNoise
+    from .sensors import EARTH_FIELD, SensorNoise
 
     if state not in STATES:
         raise ConfigError(f"--state = {state!r}: expected one of {', '.join(STATES)}")
@@ -374,7 +367,8 @@ def run_mavlink(scenario, *, state: str = "truth", duration_s: float | None = No
     key = load_signing_key(signing_key_file) if signing_key_file else None
     cfg = BridgeConfig(host="127.0.0.1", port=0, lockstep=lockstep, strict_timeout_s=strict_timeout_s,
                        first_actuator_wait_s=strict_timeout_s, connect_timeout_s=60.0,
-                       noise=SensorNoise().scaled(noise_scale), signing_key=key, spin_s=spin_us * 1e-6)
+                       noise=SensorNoise().scaled(noise_scale), signing_key=key, spin_s=spin_us * 1e-6,
+                       mag_field=EARTH_FIELD)    # our autopilot's estimator adds WMM2025's declination
     cmd = autopilot_command(sc_path, state=state, controller=name, gcs=gcs, spin_us=spin_us, seed=seed,
                             signing_key_file=signing_key_file)
     source = AutopilotSource(cfg, cmd, out / "autopilot.log", one_cpu=autopilot_cpu == "same",

@@ -221,6 +221,12 @@ class FirmwareSource(ChildSource):
         """The firmware's last status texts, ``(t, text)``, for the warm-up's error."""
         return []
 
+    def not_steering(self) -> str:
+        """The one-line error of a warm-up that reached :attr:`startup_max_s` without
+        :meth:`steering` (a firmware may name the stage it reached: PX4's)."""
+        return (f"{self.name} not armed in {self.steering_mode} after {self.startup_max_s:g} s of start-up; "
+                "last messages: " + "; ".join(s for _, s in self.statustext()[-3:]))
+
     def warmup_exchange(self, meas: Any, k: int) -> float:
         """The rudder for warm-up step ``k`` (default: the run's exchange)."""
         return self.exchange(meas, k, False)
@@ -230,8 +236,8 @@ class FirmwareSource(ChildSource):
 
     def warmup(self, plant: Any, stop: Any = None) -> float:
         """Step ``plant`` in lockstep until the firmware steers (:meth:`steering`); returns the
-        simulated seconds it took (``startup_s``).  Raises :class:`LinkClosed` if it does not
-        steer after :attr:`startup_max_s`."""
+        simulated seconds it took (``startup_s``).  Raises :class:`LinkClosed` with
+        :meth:`not_steering` if it does not steer after :attr:`startup_max_s`."""
         t0 = plant.time
         start = plant.measurement()
         k = 0
@@ -239,8 +245,7 @@ class FirmwareSource(ChildSource):
             if stop is not None:
                 stop.check()
             if plant.time - t0 > self.startup_max_s:
-                raise LinkClosed(f"{self.name} not armed in {self.steering_mode} after {self.startup_max_s:g} s of "
-                                 "start-up; last messages: " + "; ".join(s for _, s in self.statustext()[-3:]))
+                raise LinkClosed(self.not_steering())
             plant.step(self.warmup_exchange(plant.measurement(), k))
             k += 1
         self.startup_s = plant.time - t0

@@ -94,7 +94,9 @@ class Px4Sitl(FirmwareProcess):
     def __init__(self, build: Path, run_dir: str | os.PathLike, instance: InstanceLock, *, ulog: bool = True,
                  extra_params: dict | None = None) -> None:
         self.build = Path(build)
-        self.run_dir = Path(run_dir)
+        # absolute: PX4 runs in work/, so a relative bin/px4 (``--out runs/x``, the default
+        # ``runs/<scenario>-px4-<time>``) would not be found from there
+        self.run_dir = Path(os.path.abspath(run_dir))
         self.instance = instance
         self.n = instance.n
         self.ulog = bool(ulog)

@@ -85,7 +85,10 @@ class Px4Offboard:
         self.roll: float | None = None
         self.pitch: float | None = None
         self.statustext: list[tuple[float, str]] = []
+        self._chunks: tuple[int, list[str]] | None = None   # a STATUSTEXT in pieces: (id, texts so far)
         self.acks: list[tuple[int, int]] = []
+        self.last_ack: dict[int, int] = {}                 # command -> its last MAV_RESULT
+        self.prearm_ok: bool | None = None                 # SYS_STATUS: MAV_SYS_STATUS_PREARM_CHECK healthy
         self.milestones: dict[str, float] = {}
         self.setpoints_sent = 0
         self.commands_sent = {"arm": 0, "offboard": 0}
@@ -153,6 +156,7 @@ class Px4Offboard:
                 self.px4_time_us = us
         if t == "HEARTBEAT" and m.get_srcComponent() == 1:
             self.heartbeats += 1
+            self.milestones.setdefault("heartbeat_s", t_sim)
             armed = bool(m.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
             if self.armed and not armed:
                 self.disarms += 1
@@ -163,17 +167,92 @@ class Px4Offboard:
                 self.milestones.setdefault("armed_s", t_sim)
             if self.offboard:
                 self.milestones.setdefault("offboard_s", t_sim)
-        elif t == "ATTITUDE":
+        elif t == "ATTITUDE":                             # EKF2 publishes an attitude once tilt-aligned
             self.yaw, self.roll, self.pitch = float(m.yaw), float(m.roll), float(m.pitch)
+            self.milestones.setdefault("attitude_s", t_sim)
+        elif t == "HOME_POSITION":                        # commander sets home from a valid global position
+            self.milestones.setdefault("home_s", t_sim)
+        elif t == "SYS_STATUS":
+            self.prearm_ok = bool(m.onboard_control_sensors_health & mavlink2.MAV_SYS_STATUS_PREARM_CHECK)
         elif t == "STATUSTEXT":
-            text = m.text if isinstance(m.text, str) else m.text.decode("ascii", "replace")
-            text = text.rstrip("\x00")
-            if not self.statustext or self.statustext[-1][1] != text:
-                self.statustext.append((t_sim, text))
-                del self.statustext[:-50]
+            self._statustext(m, t_sim)
         elif t == "COMMAND_ACK":
             self.acks.append((int(m.command), int(m.result)))
+            self.last_ack[int(m.command)] = int(m.result)
             del self.acks[:-50]
+
+    def _statustext(self, m, t_sim: float) -> None:
+        """One STATUSTEXT; a long text comes in 50-character pieces with the same ``id``
+        (``chunk_seq`` 0, 1, ...), the last one shorter (PX4: "Arming denied: Resolve system
+        health failures firs" + "t"); PX4 ends the texts of its events with a tab."""
+        raw = m.text if isinstance(m.text, str) else m.text.decode("ascii", "replace")
+        piece = raw.split("\x00", 1)[0]
+        ident = int(getattr(m, "id", 0) or 0)
+        if self._chunks is not None and (ident != self._chunks[0] or int(m.chunk_seq) == 0):
+            self._add_text(t_sim, "".join(self._chunks[1]))       # an unfinished one: keep what came
+            self._chunks = None
+        if ident == 0:
+            self._add_text(t_sim, piece)
+            return
+        parts = self._chunks[1] if self._chunks is not None else []
+        parts.append(piece)
+        self._chunks = (ident, parts)
+        if len(piece) < 50:                                        # the last piece
+            self._add_text(t_sim, "".join(parts))
+            self._chunks = None
+
+    def _add_text(self, t_sim: float, text: str) -> None:
+        text = text.strip()
+        if text and (not self.statustext or self.statustext[-1][1] != text):
+            self.statustext.append((t_sim, text))
+            del self.statustext[:-50]
+
+    def last_texts(self, n: int = 2) -> list[str]:
+        """PX4's last ``n`` different status texts, the newest last."""
+        out: list[str] = []
+        for _, text in reversed(self.statustext):
+            if text not in out:
+                out.append(text)
+            if len(out) == n:
+                break
+        return out[::-1]
+
+    def stage(self) -> tuple[list[str], str, str]:
+        """How far PX4's start-up got, from what it sent on its GCS link: the stages reached
+        (simulator connected; heartbeats on the GCS link; EKF aligned: ATTITUDE, which EKF2
+        publishes once its tilt is aligned; home position set: HOME_POSITION, which the commander
+        sets from a valid global position; the pre-arm bit of SYS_STATUS; in Offboard), and the
+        stage not reached (``not armed``, ``not in Offboard``) and what was asked of PX4 for it,
+        with its last answer."""
+        ms = self.milestones
+        done = ["connected"]
+        if not self.heartbeats:
+            done.append(f"no heartbeat on its GCS link (UDP {self.target[0]}:{self.target[1]})")
+        else:
+            done.append("GCS link up")
+        if "attitude_s" in ms:
+            done.append("EKF aligned")
+        if "home_s" in ms:
+            done.append("home position set")
+        if self.prearm_ok is not None:
+            done.append("pre-arm checks passed" if self.prearm_ok else "pre-arm checks failing")
+        if self.offboard:
+            done.append("in Offboard")
+            what, cmd, command = "armed", "arm", mavlink2.MAV_CMD_COMPONENT_ARM_DISARM
+        else:
+            what, cmd, command = "in Offboard", "offboard", mavlink2.MAV_CMD_DO_SET_MODE
+        sent = self.commands_sent[cmd]
+        asked = f"{sent} {'arm' if cmd == 'arm' else 'Offboard'} command{'s' if sent != 1 else ''}"
+        if sent:
+            r = self.last_ack.get(command)
+            if r is None:
+                asked += ", none answered"
+            else:
+                entry = mavlink2.enums["MAV_RESULT"].get(r)
+                asked += f", last answer {entry.name.removeprefix('MAV_RESULT_') if entry else r}"
+        if cmd == "arm" and self.disarms:
+            asked += f"; disarmed {self.disarms} time{'s' if self.disarms != 1 else ''}, not re-armed"
+        return done, f"not {what}", asked
 
     def update(self, t_sim: float) -> None:
         """Poll, then send what is due at simulated time ``t_sim`` (never blocks)."""
@@ -217,7 +296,7 @@ class Px4Offboard:
         return {"armed": self.armed, "main_mode": self.main_mode, "heartbeats": self.heartbeats,
                 "milestones": dict(self.milestones), "setpoints_sent": self.setpoints_sent,
                 "max_setpoint_gap_s": self.max_setpoint_gap_s, "commands_sent": dict(self.commands_sent),
-                "disarms": self.disarms, "acks": [list(a) for a in self.acks[-10:]],
+                "disarms": self.disarms, "acks": [list(a) for a in self.acks[-10:]], "prearm_ok": self.prearm_ok,
                 "statustext": [[round(t, 3), s] for t, s in self.statustext[-10:]],
                 "link": self.stats.as_dict()}
 
@@ -388,6 +467,15 @@ class Px4Source(FirmwareSource):
     def statustext(self) -> list[tuple[float, str]]:
         return self.offb.statustext
 
+    def not_steering(self) -> str:
+        """The warm-up's error: the stage PX4 reached (:meth:`Px4Offboard.stage`), the one it did
+        not, the bound, and PX4's last status texts, on one line."""
+        done, missing, asked = self.offb.stage()
+        texts = self.offb.last_texts(2)
+        said = ("PX4's last status texts: " + "; ".join(f'"{t}"' for t in texts)) if texts else "PX4 sent no status text"
+        return (f"PX4 {', '.join(done)}, {missing} after {self.startup_max_s:g} s of simulated time "
+                f"(startup_max_s; {asked}); {said}")
+
     def warmup_exchange(self, meas, k: int) -> float:
         self.offb.set_heading(self.reference(0.0) - self._turn)
         return self._px4_step(meas, k, False)
@@ -460,13 +548,16 @@ class Px4Source(FirmwareSource):
 def run_px4(sc, *, firmware: str | Path | None = None, duration_s: float | None = None,
             out_dir: str | Path | None = None, seed: int | None = None, plots: bool = True,
             progress: bool | None = None, ulog: bool = True, extra_params: dict | None = None,
-            one_cpu: bool = False, stream: TextIO | None = None):
+            one_cpu: bool = False, startup_max_s: float = 120.0, stream: TextIO | None = None):
     """``odrc run --controller px4``: scenario ``sc`` flown by PX4 SITL in Offboard.
 
     Starts PX4 (``firmware``, default ``$ODRC_PX4_DIR``) in ``<out>/px4/``, runs its start-up in
     lockstep before the scenario's t = 0 (``startup_s`` in ``metrics.json``), then the scenario
-    with the reference as PX4's heading set-point.  Returns an :class:`odrc.run_loop.RunResult`.
+    with the reference as PX4's heading set-point.  A PX4 that is not armed in Offboard after
+    ``startup_max_s`` simulated seconds ends the run with status ``error`` and the stage it reached
+    (:meth:`Px4Source.not_steering`).  Returns an :class:`odrc.run_loop.RunResult`.
     """
-    src = Px4Source(firmware, ulog=ulog, extra_params=extra_params, one_cpu=one_cpu, stream=stream)
+    src = Px4Source(firmware, ulog=ulog, extra_params=extra_params, one_cpu=one_cpu, startup_max_s=startup_max_s,
+                    stream=stream)
     return run_source(sc, src, "px4", duration_s=duration_s, out_dir=out_dir, seed=seed, plots=plots,
                       progress=progress, stream=stream)

@@ -42,7 +42,22 @@ BGS, main field, coefficients ``WMM_2025.COF``) evaluated at the default origin,
     B_NED = (22 656.2, 5 072.4, 40 798.8) nT, declination +12.62 deg, inclination 60.36 deg,
     total intensity 46 942 nT.
 
-A different location needs a different :class:`MagneticField` (``--mag-field N,E,D``).
+PX4's field.  PX4's EKF2 does not know that field: it takes the declination, inclination and
+strength at its origin from its own coarse table of the world magnetic model (``Ekf::
+updateWorldMagneticModel`` in ``src/modules/ekf2/EKF/aid_sources/magnetometer/mag_control.cpp``,
+bilinear in a 10 deg grid, ``src/lib/world_magnetic_model/geo_mag_declination.cpp``), and PX4's
+own simulated magnetometer (``src/modules/simulation/sensor_mag_sim/SensorMagSim.cpp``) builds
+its field from the same lookup.  :func:`px4_table_field` does that lookup on the tables PX4
+ships (:mod:`hil.px4_mag_tables`, numbers only): at the default origin
+
+    declination +12.618 deg, inclination 60.300 deg, total intensity 47 117.7 nT,
+    B_NED = (22 781.2, 5 099.8, 40 927.8) nT,
+
+0.002 deg, 0.06 deg and 0.4 % from WMM2025 above.  The bridge sends PX4 that field by default
+(``BridgeConfig.mag_field = None``: the table at ``BridgeConfig.origin``; ``--mag-field px4``),
+so a ``--origin`` elsewhere gets the field PX4 expects there too; ``--mag-field wmm`` keeps
+:data:`EARTH_FIELD` and ``--mag-field N,E,D`` takes a field of your own (docs/px4.md, "The
+magnetic field").
 """
 
 from __future__ import annotations
@@ -98,6 +113,89 @@ class MagneticField:
 #: WMM2025 at 36.80 N, 121.90 W, sea level, 2026.0 (module docstring).
 EARTH_FIELD = MagneticField((22656.2 / NT_PER_GAUSS, 5072.4 / NT_PER_GAUSS, 40798.8 / NT_PER_GAUSS),
                             "WMM2025 main field at 36.80 N, 121.90 W, sea level, decimal year 2026.0")
+
+
+def px4_table_lookup(lat_deg: float, lon_deg: float) -> tuple[float, float, float]:
+    """Declination (deg, east), inclination (deg, down) and total intensity (nT) that PX4's
+    world-magnetic-model tables give at ``lat_deg``, ``lon_deg`` (deg).
+
+    The lookup PX4 documents for its tables: latitude clamped to [-90, 90], longitude wrapped
+    into [-180, 180]; the grid cell is the one whose south-west corner is the point rounded down
+    to the 10 deg grid (the last row and column belong to the cell below them); the value is
+    bilinear between the cell's four corners, times the table's scale.
+    """
+    from . import px4_mag_tables as tab
+
+    lat = min(max(float(lat_deg), -90.0), 90.0)
+    lon = float(lon_deg)
+    if lon > 180.0:
+        lon -= 360.0
+    if lon < -180.0:
+        lon += 360.0
+    res = tab.RESOLUTION_DEG
+    lat0 = min(max(math.floor(lat / res) * res, -90.0), 90.0 - res)
+    lon0 = min(max(math.floor(lon / res) * res, -180.0), 180.0 - res)
+    i, j = int(round((lat0 + 90.0) / res)), int(round((lon0 + 180.0) / res))
+    fy = min(max((lat - lat0) / res, 0.0), 1.0)
+    fx = min(max((lon - lon0) / res, 0.0), 1.0)
+
+    def cell(table) -> float:
+        south = table[i][j] + fx * (table[i][j + 1] - table[i][j])
+        north = table[i + 1][j] + fx * (table[i + 1][j + 1] - table[i + 1][j])
+        return south + fy * (north - south)
+
+    return (cell(tab.DECLINATION) * tab.DECLINATION_SCALE_DEG, cell(tab.INCLINATION) * tab.INCLINATION_SCALE_DEG,
+            cell(tab.INTENSITY) * tab.INTENSITY_SCALE_NT)
+
+
+def field_from_angles(declination_deg: float, inclination_deg: float, intensity_nt: float,
+                      source: str = "") -> MagneticField:
+    """The NED field of a declination, inclination and intensity: F (cos I cos D, cos I sin D,
+    sin I), as PX4 builds it (``Dcmf(Eulerf(0, -I, D)) * (F, 0, 0)``)."""
+    d, i = math.radians(declination_deg), math.radians(inclination_deg)
+    f = intensity_nt / NT_PER_GAUSS
+    return MagneticField((f * math.cos(i) * math.cos(d), f * math.cos(i) * math.sin(d), f * math.sin(i)), source)
+
+
+def px4_table_field(lat_deg: float, lon_deg: float) -> MagneticField:
+    """The field PX4's EKF2 expects at ``lat_deg``, ``lon_deg``: :func:`px4_table_lookup`."""
+    d, i, f = px4_table_lookup(lat_deg, lon_deg)
+    return field_from_angles(d, i, f, f"PX4 world-magnetic-model table (WMM-2020 at 2024.41) at {lat_deg:.4f}, "
+                             f"{lon_deg:.4f}: declination {d:+.3f} deg, inclination {i:.3f} deg, {f:.1f} nT")
+
+
+#: Choices of ``--mag-field`` besides N,E,D (gauss): PX4's table at the origin, WMM2025 at Monterey.
+MAG_FIELD_MODELS = ("px4", "wmm")
+
+
+def mag_field_for(spec: "str | MagneticField | None", origin: GeoOrigin | None = None) -> MagneticField:
+    """The field of ``--mag-field``: None or "px4" = :func:`px4_table_field` at ``origin``
+    (default: :class:`GeoOrigin`), "wmm" = :data:`EARTH_FIELD` (only for the default origin,
+    where it was evaluated), "N,E,D" = that field in gauss, or a :class:`MagneticField` as is."""
+    if isinstance(spec, MagneticField):
+        return spec
+    origin = GeoOrigin() if origin is None else origin
+    text = "px4" if spec is None else str(spec).strip().lower()
+    if text == "px4":
+        return px4_table_field(origin.lat_deg, origin.lon_deg)
+    if text == "wmm":
+        home = GeoOrigin()
+        if abs(origin.lat_deg - home.lat_deg) > 1e-6 or abs(origin.lon_deg - home.lon_deg) > 1e-6:
+            raise ConfigError(f"--mag-field wmm with --origin {origin.lat_deg:.4f},{origin.lon_deg:.4f}: the WMM2025 "
+                              f"field is evaluated for {home.lat_deg:.2f}, {home.lon_deg:.2f} only; give the field "
+                              "at your site as --mag-field N,E,D (gauss, from NOAA's calculator) or use px4")
+        return EARTH_FIELD
+    try:
+        parts = [float(x) for x in text.split(",")]
+    except ValueError:
+        parts = []
+    if len(parts) != 3:
+        raise ConfigError(f"--mag-field = {spec!r}: expected {' or '.join(MAG_FIELD_MODELS)}, or N,E,D in gauss")
+    return MagneticField(tuple(parts), "given with --mag-field")  # type: ignore[arg-type]
+
+
+#: PX4's table at the default origin (module docstring).
+PX4_FIELD = px4_table_field(GeoOrigin().lat_deg, GeoOrigin().lon_deg)
 #: The field written in mjcf/auv.xml (<option magnetic>, NWU tesla), as NED gauss.
 MJCF_FIELD = MagneticField((0.20, 0.0, 0.45), "mjcf/auv.xml option magnetic (2e-5, 0, -4.5e-5) T NWU")
 

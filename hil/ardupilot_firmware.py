@@ -5,9 +5,19 @@ The binary is found from an explicit path or the environment variable
 
 * ``--model JSON:127.0.0.1`` and ``--sim-port-out PORT``: servo packets go to *our* UDP
   socket (:class:`hil.ardupilot_json.ArduPilotJson`, bound first on a free port);
-* ``--serial0 tcpclient:127.0.0.1:PORT``: its MAVLink link connects out to *our* TCP
-  listener (:class:`hil.ardupilot_gcs.ArduPilotGcs`), so ArduPilot opens no listening
-  port on 0.0.0.0 (its default ``tcp:5760``) and parallel runs share nothing;
+* ``--serial0 none --serial1 tcpclient:127.0.0.1:PORT``: its MAVLink link connects out to
+  *our* TCP listener (:class:`hil.ardupilot_gcs.ArduPilotGcs`), so ArduPilot opens no
+  listening port on 0.0.0.0 (its default ``tcp:5760`` and ``tcp:5762``) and parallel runs
+  share nothing.  SERIAL1, not SERIAL0: SITL's ``SITL_State::wait_clock``
+  (``libraries/AP_HAL_SITL/SITL_State.cpp``), with ``--speedup`` > 1, checks SERIAL0's
+  outbound TCP queue after every wait and, while 1024 bytes or more are not yet acknowledged by
+  our kernel, sleeps 1 ms of wall time and pulls SERIAL0's input into its read buffer
+  (``handle_reading_from_device_to_readbuffer``) outside the io tick, so a command of ours
+  could reach the MAVLink parser a scheduler loop earlier or later depending on when our
+  kernel's delayed ACK fired (wall clock; measured: that queue reached 901 bytes on SERIAL0 in a
+  20 s run).  The check looks at SERIAL0 only, so with SERIAL0 unconnected (``none``: the
+  queue reads 0) ArduPilot reads our bytes only in its io tick, every 10 ms of simulated
+  time (``Scheduler::stop_clock``), and a run does not depend on the machine's timing;
 * ``-I N``: an instance number, held by a lock file for the life of the process, so the
   remaining per-instance ports (``--sim-port-in`` 9003 + 10 N and the like) of parallel runs
   differ too;
@@ -106,7 +116,8 @@ class ArduRover(FirmwareProcess):
     binary : path of ardurover (see :func:`find_ardurover`).
     run_dir : folder to run in (created).
     json_port : our UDP port for servo packets (``--sim-port-out``).
-    mavlink_port : our TCP listener for its SERIAL0 (``--serial0 tcpclient:127.0.0.1:PORT``).
+    mavlink_port : our TCP listener for its SERIAL1 (``--serial1 tcpclient:127.0.0.1:PORT``; SERIAL0 is
+        ``none``, see the module docstring).
     rate_hz : ``--rate`` (integer Hz; the physics rate).
     home : ``--home``.
     speedup : ``--speedup``.
@@ -145,7 +156,7 @@ class ArduRover(FirmwareProcess):
                 "--rate", str(self.rate_hz), "-I", str(instance), "--home", self.home.arg(),
                 "--defaults", ",".join(str(p) for p in self.defaults), "-w",
                 "--sim-port-out", str(self.json_port),
-                "--serial0", f"tcpclient:127.0.0.1:{self.mavlink_port}"]
+                "--serial0", "none", "--serial1", f"tcpclient:127.0.0.1:{self.mavlink_port}"]  # why: module docstring
 
     name = "ardurover"
     console_label = "stderr line"

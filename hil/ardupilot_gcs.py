@@ -14,18 +14,28 @@ Phases (:attr:`ArduPilotGcs.phase`):
    ``EKF_POS_HORIZ_ABS`` and without ``EKF_CONST_POS_MODE`` -- and SYS_STATUS reports the
    pre-arm checks healthy (``MAV_SYS_STATUS_PREARM_CHECK``).  Arming earlier ends in an EKF
    failsafe (HOLD).
-2. ``set_mode``: MAV_CMD_DO_SET_MODE (custom mode 15, GUIDED) every ``retry_s`` until the
-   HEARTBEAT says GUIDED.
-3. ``arm``: MAV_CMD_COMPONENT_ARM_DISARM (param1 = 1) every ``retry_s`` until the
-   HEARTBEAT says armed (refusals arrive as STATUSTEXT and are kept).
+2. ``set_mode``: MAV_CMD_DO_SET_MODE (custom mode 15, GUIDED), then wait for its COMMAND_ACK:
+   ``MAV_RESULT_ACCEPTED`` is sent by ArduPilot only once the mode has changed
+   (``GCS_MAVLINK::handle_command_do_set_mode`` -> ``_set_mode_common``); a refusal, or no
+   ACK within ``retry_s``, sends it again.  The phase moves on when the HEARTBEAT says GUIDED.
+3. ``arm``: MAV_CMD_COMPONENT_ARM_DISARM (param1 = 1), then wait for its COMMAND_ACK in the
+   same way (``ACCEPTED`` only once ``AP_Arming::arm`` has armed; refusals also arrive as
+   STATUSTEXT and are kept).  The phase moves on when the HEARTBEAT (1 Hz) says armed.
 4. ``steer``: SET_ATTITUDE_TARGET every ``target_period_s``: the heading as a yaw-only
    quaternion (NED), ``type_mask`` = ignore body rates (7) so that Rover takes the heading
    from the quaternion, ``thrust`` = target speed / WP_SPEED (> 0: at zero commanded speed
    Rover may reverse its steering).  GUIDED stops the boat after 3 s without a target, so
    the default period (0.2 s) refreshes it 15 times inside that.
 
+While a mode or arm command waits for its ACK, :attr:`ArduPilotGcs.awaiting` is true and the
+source reads the link on every frame (instead of every ``gcs_every``), so the ACK is seen on
+the frame after ArduPilot sent it.
+
 The simulated time of each milestone is kept in :attr:`ArduPilotGcs.milestones`
-(``gps_detected``, ``ekf_origin``, ``ekf_using_gps``, ``prearm_ok``, ``guided``, ``armed``).
+(``gps_detected``, ``ekf_origin``, ``ekf_using_gps``, ``prearm_ok``, ``guided_sent``,
+``guided_ack``, ``guided`` (HEARTBEAT), ``arm_sent``, ``armed_ack``, ``armed`` (HEARTBEAT)).  Repeatability (``docs/ardupilot.md``,
+"Repeatable runs"): everything here runs on ArduPilot's simulated clock, and what ArduPilot
+reads from the link, and when, is fixed by the lockstep (:mod:`hil.ardupilot_firmware`).
 """
 
 from __future__ import annotations
@@ -64,7 +74,11 @@ class GcsConfig:
     target_period_s : SET_ATTITUDE_TARGET refresh (GUIDED's timeout is 3 s).
     thrust : SET_ATTITUDE_TARGET.thrust, a fraction of WP_SPEED, in (0, 1].
     auto_arm : go on from ``wait_ekf`` to GUIDED and arming by itself.
-    accept_timeout_wall_s : bound of the wait for ArduPilot's connection (wall).
+    accept_timeout_wall_s : bound of :meth:`ArduPilotGcs.accept`, a blocking wait for
+        ArduPilot's connection (wall).
+    connect_max_s : bound of the wait for ArduPilot's connection in simulated seconds, when
+        the source polls for it frame by frame (:meth:`ArduPilotGcs.poll_accept`): ArduPilot
+        opens its SERIAL1 while it boots, which takes physics frames.
     """
 
     host: str = "127.0.0.1"
@@ -79,6 +93,7 @@ class GcsConfig:
     thrust: float = 1.0
     auto_arm: bool = True
     accept_timeout_wall_s: float = 30.0
+    connect_max_s: float = 30.0
 
     def __post_init__(self) -> None:
         check_range("target_period_s", self.target_period_s, 0.0, 2.5, low_open=True)
@@ -86,6 +101,7 @@ class GcsConfig:
         check_range("retry_s", self.retry_s, 0.0, 60.0, low_open=True)
         check_range("heartbeat_period_s", self.heartbeat_period_s, 0.0, 60.0, low_open=True)
         check_range("accept_timeout_wall_s", self.accept_timeout_wall_s, 0.0, 3600.0, low_open=True)
+        check_range("connect_max_s", self.connect_max_s, 0.0, 3600.0, low_open=True)
         if not (isinstance(self.port, int) and 0 <= self.port <= 65535):
             raise ConfigError(f"port = {self.port!r}: expected 0..65535")
 
@@ -129,6 +145,9 @@ class ArduPilotGcs:
         self._last_target_t: float | None = None
         self._next = {"heartbeat": 0.0, "retry": 0.0, "target": 0.0}
         self._requested = False
+        #: the MAV_CMD sent and not acknowledged yet (mode or arm), with its phase
+        self._awaiting: tuple[int, str] | None = None
+        self.refusals: list[tuple[float, str, int]] = []
 
     # -- connection ----------------------------------------------------------------------
     def open(self) -> int:
@@ -157,12 +176,7 @@ class ArduPilotGcs:
             self.open()
         deadline = time.monotonic() + self.cfg.accept_timeout_wall_s
         while True:
-            r, _, _ = select.select([self.listener], [], [], 0.1)
-            if r:
-                sock, _ = self.listener.accept()
-                mav = apm.MAVLink(None, srcSystem=self.cfg.system_id, srcComponent=self.cfg.component_id)
-                mav.robust_parsing = True
-                self.link = MavlinkLink(sock, mav, self.stats, self.tlog)
+            if self.poll_accept(0.1):
                 return
             if stop is not None:
                 stop.check()
@@ -172,6 +186,21 @@ class ArduPilotGcs:
             if time.monotonic() >= deadline:
                 raise LinkClosed(f"ArduPilot did not connect its MAVLink port within "
                                  f"{self.cfg.accept_timeout_wall_s:g} s")
+
+    def poll_accept(self, wait_s: float = 0.0) -> bool:
+        """Take ArduPilot's connection if it is waiting (within ``wait_s``, wall); whether connected."""
+        if self.link is not None:
+            return True
+        if self.listener is None:
+            self.open()
+        r, _, _ = select.select([self.listener], [], [], wait_s)
+        if not r:
+            return False
+        sock, _ = self.listener.accept()
+        mav = apm.MAVLink(None, srcSystem=self.cfg.system_id, srcComponent=self.cfg.component_id)
+        mav.robust_parsing = True
+        self.link = MavlinkLink(sock, mav, self.stats, self.tlog)
+        return True
 
     def close(self) -> None:
         if self.link is not None:
@@ -190,6 +219,11 @@ class ArduPilotGcs:
         if not math.isfinite(psi_rad):
             raise ConfigError(f"heading = {psi_rad!r}: expected a finite angle in rad")
         self.heading_rad = math.remainder(float(psi_rad), 2.0 * math.pi)
+
+    @property
+    def awaiting(self) -> bool:
+        """A mode or arm command is out and ArduPilot has not acknowledged it yet."""
+        return self._awaiting is not None
 
     @property
     def steering(self) -> bool:
@@ -252,8 +286,10 @@ class ArduPilotGcs:
                 self._mark("guided", t_sim)
                 self.phase = "arm"
                 self._next["retry"] = t_sim
-            elif t_sim >= self._next["retry"]:
+            elif t_sim >= self._next["retry"] and "guided_ack" not in self.milestones:   # done: the HEARTBEAT follows
                 self._next["retry"] = t_sim + self.cfg.retry_s
+                self._mark("guided_sent", t_sim)
+                self._awaiting = (apm.MAV_CMD_DO_SET_MODE, "set_mode")
                 out.append(self._command(apm.MAV_CMD_DO_SET_MODE, apm.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
                                          ROVER_MODE_GUIDED))
         if self.phase == "arm":
@@ -261,8 +297,10 @@ class ArduPilotGcs:
                 self._mark("armed", t_sim)
                 self.phase = "steer"
                 self._next["target"] = t_sim
-            elif t_sim >= self._next["retry"]:
+            elif t_sim >= self._next["retry"] and "armed_ack" not in self.milestones:
                 self._next["retry"] = t_sim + self.cfg.retry_s
+                self._mark("arm_sent", t_sim)
+                self._awaiting = (apm.MAV_CMD_COMPONENT_ARM_DISARM, "arm")
                 out.append(self._command(apm.MAV_CMD_COMPONENT_ARM_DISARM, 1.0))
         if self.phase in ("arm", "steer") and self.heading_rad is not None and t_sim >= self._next["target"]:
             # targets from GUIDED on, so the first armed frame already has one
@@ -300,6 +338,7 @@ class ArduPilotGcs:
             self.attitude = (float(m.roll), float(m.pitch), float(m.yaw))
         elif t == "COMMAND_ACK":
             self.acks.append((int(m.command), int(m.result)))
+            self._acked(int(m.command), int(m.result), t_sim)
         elif t == "STATUSTEXT":
             text = m.text if isinstance(m.text, str) else m.text.decode(errors="replace")
             text = text.rstrip("\x00")
@@ -311,11 +350,30 @@ class ArduPilotGcs:
             elif "is using GPS" in text:
                 self._mark("ekf_says_using_gps", t_sim)
 
+    def _acked(self, command: int, result: int, t_sim: float) -> None:
+        """ArduPilot's COMMAND_ACK of the command we wait for ends the wait: ACCEPTED means it is
+        done (the mode changed, the vehicle armed; milestone ``guided_ack`` / ``armed_ack``); a
+        refusal is kept and the command goes again at the next retry.  The phases still move
+        on the HEARTBEAT's custom_mode and armed bit (the state the warm-up waits for), as
+        before the ACKs were watched: ending the warm-up at the arm ACK, 0.94 s earlier,
+        changed what the runs measure (the moderate sea's J 0.32 -> 43 with seed 1: ArduPilot's
+        yaw estimate then sat 4-9 deg off the true heading; "Left to do" in docs/ardupilot.md)."""
+        if self._awaiting is None or command != self._awaiting[0]:
+            return
+        phase = self._awaiting[1]
+        self._awaiting = None
+        if result != apm.MAV_RESULT_ACCEPTED:
+            self.refusals.append((t_sim, phase, result))
+            self._say(f"{phase} refused (MAV_RESULT {result}) at t = {t_sim:.3f} s")
+            return
+        self._mark({"set_mode": "guided_ack", "arm": "armed_ack"}[phase], t_sim)
+
     def summary(self) -> dict:
         """Phase, milestones (simulated s), commands, the last STATUSTEXTs and link counters."""
         return {"phase": self.phase, "armed": self.armed, "custom_mode": self.custom_mode,
                 "milestones": dict(self.milestones), "targets_sent": self.targets_sent,
                 "max_target_gap_s": self.max_target_gap_s, "mode_changes": list(self.mode_changes),
                 "commands_sent": dict(self.commands_sent), "acks": list(self.acks[-20:]),
+                "refusals": list(self.refusals[-20:]),
                 "statustext": [f"{t:.2f} {s}" for t, s in self.statustext[-30:]],
                 "link": self.stats.as_dict()}

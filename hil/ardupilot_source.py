@@ -164,6 +164,8 @@ class ArduPilotSource(FirmwareSource):
         self.link = ArduPilotJsonSource(JsonConfig(port=0, pwm=pwm), announce=False, stream=self.stream)
         self._binary: Path | None = None
         self._k_gcs = 0
+        #: ArduPilot's clock (s) when its MAVLink connection came
+        self.connected_s: float | None = None
 
     @property
     def proto(self) -> ArduPilotJson | None:
@@ -202,15 +204,26 @@ class ArduPilotSource(FirmwareSource):
                          speedup=self.speedup, extra_defaults=self.extra_defaults)
 
     def connect(self, out_dir: Path, stop: Any) -> None:
-        """The JSON link watches ardurover; wait for its MAVLink connection."""
+        """The JSON link watches ardurover.  Its MAVLink connection (SERIAL1, opened while it
+        boots, in lockstep) is taken by the exchanges, on the frame it comes (:meth:`_gcs`)."""
         self.link.start(out_dir, stop)
         self.proto.watch = self.firmware.exit_reason
-        self.gcs.accept(self.firmware.exit_reason, stop)
         self.gcs.set_heading(self.reference(0.0))
 
     def _gcs(self, meas) -> None:
+        """The GUIDED client on the lockstep: ArduPilot's connection taken on the frame it comes,
+        then the client run every ``gcs_every`` frames, and on every frame while a command waits
+        for its ACK (module docstring, "Repeatable runs" in docs/ardupilot.md)."""
+        if self.gcs.link is None:
+            if not self.gcs.poll_accept():
+                if self.proto.clock_s > self.gcs.cfg.connect_max_s:
+                    raise LinkClosed(f"ArduPilot did not connect its MAVLink port (SERIAL1) within "
+                                     f"{self.gcs.cfg.connect_max_s:g} s of simulated time")
+                return
+            self.connected_s = self.proto.clock_s
+            self._k_gcs = self.gcs_every - 1
         self._k_gcs += 1
-        if self._k_gcs >= self.gcs_every:
+        if self._k_gcs >= self.gcs_every or self.gcs.awaiting:
             self._k_gcs = 0
             self.gcs.set_heading(self.reference(max(0.0, float(meas.t))))
             self.gcs.update(self.proto.clock_s)           # ArduPilot's clock: continuous across a reset
@@ -243,7 +256,8 @@ class ArduPilotSource(FirmwareSource):
         return (self.proto.summary().get("faults") or {}) if self.proto else {}
 
     def source_metrics(self) -> dict[str, Any]:
-        return {"cpu": self.cpu, "json": self.proto.summary() if self.proto else None, "gcs": self.gcs.summary()}
+        return {"cpu": self.cpu, "json": self.proto.summary() if self.proto else None,
+                "gcs": {**self.gcs.summary(), "connected_s": self.connected_s}}
 
     def firmware_metrics(self) -> dict[str, Any]:
         fw = self.firmware

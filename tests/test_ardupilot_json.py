@@ -420,7 +420,10 @@ def test_parallel_runs_get_different_instances(tmp_path):
     fw = ArduRover(tmp_path / "ardurover", tmp_path, json_port=9002, mavlink_port=5760, rate_hz=250)
     cmd = fw.command(3)
     assert cmd[cmd.index("-I") + 1] == "3" and cmd[cmd.index("--sim-port-out") + 1] == "9002"
-    assert cmd[cmd.index("--serial0") + 1] == "tcpclient:127.0.0.1:5760"
+    # the ground-station link on SERIAL1; SERIAL0 unconnected (SITL's wait_clock watches
+    # SERIAL0's TCP queue on the wall clock: hil.ardupilot_firmware)
+    assert cmd[cmd.index("--serial0") + 1] == "none"
+    assert cmd[cmd.index("--serial1") + 1] == "tcpclient:127.0.0.1:5760"
     assert cmd[cmd.index("--defaults") + 1].endswith(str(BOAT_PARAMS))
     with pytest.raises(ConfigError, match="rate_hz"):
         ArduRover(tmp_path, tmp_path, json_port=1, mavlink_port=1, rate_hz=250.5)

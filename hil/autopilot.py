@@ -49,13 +49,14 @@ from odrc.controllers.registry import AUTOPILOT_NAMES, check_name
 from odrc.errors import ConfigError
 
 from . import protocol as P
+from .bridge_defaults import AUTOPILOT_STATES
 from .estimator import ControllerMeasurement, EstimatorGains, HeadingSwayEstimator
 from .frames import quat_to_euler
 from .gcs import GcsLink, Telemetry
 from .link import LINK_ID_AUTOPILOT, LinkClosed, LinkStats, MavlinkLink, is_loopback, new_mavlink
 from .sensors import EARTH_FIELD, MAG_BITS, MagneticField
 
-STATES = ("truth", "estimated")
+STATES = AUTOPILOT_STATES
 AUTOPILOT_CONTROLLERS = AUTOPILOT_NAMES  # the registry's on_autopilot entries
 
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130

@@ -72,8 +72,8 @@ from .link import (LINK_ID_BRIDGE, LinkClosed, LinkStats, MavlinkLink, TlogWrite
                    tcp_listen)
 from .sensors import MagneticField, SensorNoise, SensorRates, SensorSuite, mag_field_for
 
-LOCKSTEP_MODES = ("strict", "bounded", "off")
-FAILSAFES = ("neutral", "hold")
+from . import bridge_defaults as D
+from .bridge_defaults import FAILSAFES, LOCKSTEP_MODES  # noqa: F401  (re-exported)
 #: Extra log columns of a bridged run (after odrc.recorder.LOG_COLUMNS).
 EXTRA_COLUMNS = ("psi_i_ctrl", "steering", "throttle", "armed", "failsafe", "peer_connected", "time_usec", "act_time_usec")
 
@@ -120,16 +120,16 @@ class BridgeConfig:
     """
 
     host: str = "127.0.0.1"
-    port: int = 4560
+    port: int = D.PX4_SIM_PORT
     allow_remote: bool = False
-    lockstep: str = "bounded"
-    strict_timeout_s: float = 1.0
-    bounded_wait_s: float = 0.010
+    lockstep: str = D.LOCKSTEP
+    strict_timeout_s: float = D.STRICT_TIMEOUT_S
+    bounded_wait_s: float = D.BOUNDED_WAIT_S
     bounded_wait_min_s: float = 0.0005
-    first_actuator_wait_s: float = 0.0
-    failsafe_timeout_s: float = 0.2
-    failsafe: str = "neutral"
-    speed_factor: float = 1.0
+    first_actuator_wait_s: float = D.FIRST_ACTUATOR_WAIT_S
+    failsafe_timeout_s: float = D.FAILSAFE_TIMEOUT_S
+    failsafe: str = D.FAILSAFE
+    speed_factor: float = D.SPEED_FACTOR
     wait_for_peer: bool = True
     connect_timeout_s: float | None = None
     handshake_wait_s: float = 1.0

@@ -21,12 +21,13 @@ from odrc.cli_common import PeerPilot, add_scenario_argument, check_controllers,
 from odrc.controllers.registry import AUTOPILOT_NAMES, check_name
 from odrc.errors import ConfigError
 
+from . import bridge_defaults as D
 from .placement import AUTOPILOT_CPU_CHOICES, check_autopilot_cpu
 
-#: What our autopilot may see (:data:`hil.autopilot.STATES`; written out so that building the
-#: parser does not import pymavlink).
-STATE_CHOICES = ("truth", "estimated")
-DEFAULT_LISTEN = "tcp:127.0.0.1:4560"
+#: What our autopilot may see (:data:`hil.autopilot.STATES`; from :mod:`hil.bridge_defaults`,
+#: so that building the parser does not import pymavlink, nor do the defaults below).
+STATE_CHOICES = D.AUTOPILOT_STATES
+DEFAULT_LISTEN = f"tcp:127.0.0.1:{D.PX4_SIM_PORT}"
 DEFAULT_GCS = "udp:127.0.0.1:14550"
 DEFAULT_JSON_LISTEN = "udp:127.0.0.1:9002"
 #: Simulator protocols of ``odrc hil``.
@@ -88,7 +89,7 @@ def _origin(text: str):
 def _channels(args) -> Any:
     from .protocol import ChannelMap
 
-    return ChannelMap(steering=args.steering_channel, throttle=getattr(args, "throttle_channel", 1),
+    return ChannelMap(steering=args.steering_channel, throttle=getattr(args, "throttle_channel", D.THROTTLE_CHANNEL),
                       steering_reversed=args.steering_reversed)
 
 
@@ -120,7 +121,7 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--signing-key", metavar="FILE", default=None,
                    help="MAVLink 2 signing: 64 hex digits or a passphrase (SHA-256); unsigned input is refused")
     p.add_argument("--seed", type=int, default=None, metavar="N", help="run seed (waves, current, sensor noise)")
-    p.add_argument("--steering-channel", type=int, default=0, metavar="I",
+    p.add_argument("--steering-channel", type=int, default=D.STEERING_CHANNEL, metavar="I",
                    help="index of steering in HIL_ACTUATOR_CONTROLS.controls (default 0: PWM_MAIN_FUNC1 = 201)")
     p.add_argument("--steering-reversed", action="store_true", help="negate the steering (like PWM_MAIN_REV bit)")
     p.add_argument("--mag-field", default=None, metavar="px4|wmm|N,E,D",
@@ -146,25 +147,27 @@ def add_hil_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--listen", default=None, metavar="tcp:HOST:PORT|udp:HOST:PORT",
                    help=f"where to listen (default {DEFAULT_LISTEN} for px4, PX4 instance i connects to 4560+i; "
                         f"{DEFAULT_JSON_LISTEN} for ardupilot-json, instance i sends to 9002+10 i)")
-    p.add_argument("--lockstep", choices=("strict", "bounded", "off"), default="bounded",
+    p.add_argument("--lockstep", choices=D.LOCKSTEP_MODES, default=D.LOCKSTEP,
                    help="strict: wait for an answer to every step; bounded (default): wait at most --bound-ms, "
                         "for PX4's rover that answers at 100 Hz; off: real time, no waiting")
-    p.add_argument("--timeout", type=float, default=1.0, metavar="S",
-                   help="strict: longest wait for one answer (s, default 1)")
-    p.add_argument("--bound-ms", type=float, default=10.0, metavar="MS", help="bounded: longest wait (ms, default 10)")
-    p.add_argument("--first-actuator-wait", type=float, default=0.0, metavar="S",
+    p.add_argument("--timeout", type=float, default=D.STRICT_TIMEOUT_S, metavar="S",
+                   help=f"strict: longest wait for one answer (s, default {D.STRICT_TIMEOUT_S:g})")
+    p.add_argument("--bound-ms", type=float, default=1e3 * D.BOUNDED_WAIT_S, metavar="MS",
+                   help=f"bounded: longest wait (ms, default {1e3 * D.BOUNDED_WAIT_S:g})")
+    p.add_argument("--first-actuator-wait", type=float, default=D.FIRST_ACTUATOR_WAIT_S, metavar="S",
                    help="per-step wait for a client's first actuator message (s, default 0: free-wheel)")
-    p.add_argument("--failsafe", choices=("neutral", "hold"), default="neutral",
-                   help="rudder while no valid command arrives (default neutral)")
-    p.add_argument("--failsafe-timeout", type=float, default=0.2, metavar="S",
-                   help="simulated seconds without a valid command before the failsafe (default 0.2)")
-    p.add_argument("--speed", type=float, default=1.0, metavar="X",
+    p.add_argument("--failsafe", choices=D.FAILSAFES, default=D.FAILSAFE,
+                   help=f"rudder while no valid command arrives (default {D.FAILSAFE})")
+    p.add_argument("--failsafe-timeout", type=float, default=D.FAILSAFE_TIMEOUT_S, metavar="S",
+                   help=f"simulated seconds without a valid command before the failsafe (default {D.FAILSAFE_TIMEOUT_S:g})")
+    p.add_argument("--speed", type=float, default=D.SPEED_FACTOR, metavar="X",
                    help="pace of free-running phases (no client, PX4 booting, --lockstep off), x real time; "
                         "0 = as fast as possible")
     p.add_argument("--no-wait", action="store_true", help="start the physics without waiting for a client")
     p.add_argument("--connect-timeout", type=float, default=None, metavar="S",
                    help="give up if no client connects within S (default: wait)")
-    p.add_argument("--throttle-channel", type=int, default=1, metavar="I", help="throttle index (-1: none)")
+    p.add_argument("--throttle-channel", type=int, default=D.THROTTLE_CHANNEL, metavar="I",
+                   help="throttle index (-1: none)")
     p.add_argument("--noise", type=float, default=1.0, metavar="SCALE",
                    help="sensor noise and bias scale (0 = perfect sensors, default 1)")
     p.add_argument("--origin", default=None, metavar="LAT,LON", help="geodetic origin (default Monterey Bay)")

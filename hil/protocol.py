@@ -19,6 +19,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from odrc.errors import ConfigError
 
+from .bridge_defaults import STEERING_CHANNEL, THROTTLE_CHANNEL
 from .sensors import SensorSample
 
 #: time_usec of t = 0 (1 s, so that PX4 never sees 0).
@@ -123,8 +124,8 @@ class ChannelMap:
         Throttle in [-1, 1] (``CA_R_REV``) instead of [0, 1].
     """
 
-    steering: int = 0
-    throttle: int = 1
+    steering: int = STEERING_CHANNEL
+    throttle: int = THROTTLE_CHANNEL
     steering_reversed: bool = False
     throttle_reversible: bool = True
 

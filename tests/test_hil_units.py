@@ -451,3 +451,27 @@ def test_a_firmware_source_writes_how_the_child_ended_into_the_metrics_it_return
     src.finish("completed", "")
     assert calls == ["link", "stop", "client"]
     assert m["fake"]["firmware"]["exit"] == "fake exited with code 0"
+
+
+def test_the_command_line_takes_its_choices_and_defaults_from_the_bridge():
+    """One home for them (hil/bridge_defaults.py): the parser shows what BridgeConfig and
+    ChannelMap use, and building it imports no pymavlink."""
+    import subprocess
+    import sys
+
+    from hil import bridge_defaults as D
+    from hil.bridge import BridgeConfig
+    from hil.protocol import ChannelMap
+    from odrc.cli import build_parser
+
+    cfg, ch = BridgeConfig(), ChannelMap()
+    args = build_parser().parse_args(["hil"])
+    assert (args.lockstep, args.timeout, args.bound_ms * 1e-3, args.first_actuator_wait, args.failsafe,
+            args.failsafe_timeout, args.speed) == (cfg.lockstep, cfg.strict_timeout_s, cfg.bounded_wait_s,
+                                                   cfg.first_actuator_wait_s, cfg.failsafe, cfg.failsafe_timeout_s,
+                                                   cfg.speed_factor)
+    assert (args.steering_channel, args.throttle_channel) == (ch.steering, ch.throttle)
+    assert cfg.port == D.PX4_SIM_PORT
+    probe = "import sys, hil.cli; print('pymavlink' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)
+    assert out.stdout.strip() == "False", out.stderr

@@ -33,8 +33,8 @@ def firmware():
 
 def test_committed_ardupilot_baselines_pass(firmware, tmp_path, capsys):
     """The committed heading-steps and moderate baselines pass, two firmware instances at once:
-    the start-up and the step counts identical, the tracking metrics within the firmware
-    tolerances (odrc.regress.judge.FIRMWARE_RULES says what varies between runs and why)."""
+    the start-up and the step counts identical, the tracking metrics within the in-process
+    tolerances (its runs repeat to the bit: odrc.regress.judge, docs/ardupilot.md)."""
     assert (BASELINES / "heading-steps__ardupilot.json").exists() and (BASELINES / "moderate__ardupilot.json").exists()
     rc = main(["regress", "--controllers", "ardupilot", "--scenarios", "heading-steps,moderate", "--baselines",
                str(BASELINES), "--workers", "2",

@@ -18,7 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from ..controllers.registry import REGISTRY, is_manoeuvre
+from ..controllers.registry import is_manoeuvre
 
 DIRECTIONS: tuple[str, ...] = ("lower", "higher", "equal", "record")
 #: Verdicts that make a case fail.
@@ -66,8 +66,12 @@ DEFAULT_RULES: dict[str, Rule] = {
     "startup_s": Rule("equal", rel_tol=1e-9), "lockstep_faults": Rule("lower"),
     "controller_wall_s_p99": Rule("record"), "controller_wall_s_max": Rule("record"),
 }
-#: An external firmware (``ardupilot``) in lockstep repeats its run to the bit most of the
-#: time, but not always: five runs of each of heading-steps and moderate (seed 11, shipped
+#: ArduPilot (``ardupilot``) repeats its runs to the bit since its commands are tied to the
+#: lockstep (docs/ardupilot.md, "Repeatable runs"): two regress runs of heading-steps and
+#: moderate in a row, and three pairs of tests/test_ardupilot_repeat.py, one under load, gave
+#: identical logs, a spread of 0.  So its metrics take the in-process rules above, which only
+#: absorb machine differences.  These, a firmware's rules when its runs do not repeat, are what
+#: ArduPilot had before (kept as the base of PX4's, which still does not repeat): five runs of each of heading-steps and moderate (seed 11, shipped
 #: parameters, serial and two at once) gave two outcomes each, which differ by 0.3 % (heading-
 #: steps) and 2.0 % (moderate) in J, up to 0.13 % in max |psi_e|, 0.06 % in rms psi_e, IAE
 #: and the rudder metrics, and 0.07 points of saturation; the start-up length and the frame
@@ -106,8 +110,8 @@ PX4_RULES: dict[str, Rule] = {
     "rms_rudder": Rule("lower", rel_tol=0.30, abs_tol=1e-6), "rms_rudder_rate": Rule("lower", rel_tol=0.15, abs_tol=1e-6),
     "saturated_fraction": Rule("lower", abs_tol=5e-3),
 }
-#: External pilots whose runs need rules of their own, on top of :data:`FIRMWARE_RULES`.
-PILOT_RULES: dict[str, dict[str, Rule]] = {"px4": PX4_RULES}
+#: External pilots whose runs do not repeat to the bit: their rules, before :data:`DEFAULT_RULES`.
+PILOT_RULES: dict[str, dict[str, Rule]] = {"px4": {**FIRMWARE_RULES, **PX4_RULES}}
 #: A numeric metric nobody has classified yet is judged two-sided, like a tracking metric.
 UNKNOWN_NUMERIC_RULE = Rule("equal", rel_tol=1e-3, abs_tol=1e-6)
 
@@ -118,13 +122,9 @@ def is_number(v: Any) -> bool:
 
 
 def rule_for(name: str, value: Any, controller: str) -> Rule:
-    """The default rule of a metric; every judged metric of a manoeuvre is two-sided; an
-    external pilot's tracking metrics take :data:`FIRMWARE_RULES` (and its own in
-    :data:`PILOT_RULES`, e.g. PX4's)."""
-    spec = REGISTRY.get(controller)
-    external = spec is not None and not spec.in_process
-    rule = (PILOT_RULES.get(controller, {}).get(name) or FIRMWARE_RULES.get(name)) if external else None
-    rule = rule or DEFAULT_RULES.get(name)
+    """The default rule of a metric; every judged metric of a manoeuvre is two-sided; a pilot
+    whose runs do not repeat takes its :data:`PILOT_RULES` first (PX4's)."""
+    rule = PILOT_RULES.get(controller, {}).get(name) or DEFAULT_RULES.get(name)
     if rule is None:
         rule = UNKNOWN_NUMERIC_RULE if is_number(value) else Rule("equal")
     if is_manoeuvre(controller) and rule.direction in ("lower", "higher"):

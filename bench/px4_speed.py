@@ -1,7 +1,7 @@
 """Lockstep speed of PX4 SITL through ``odrc run --controller px4``, beside our own autopilot.
 
-Runs the ``calm`` scenario for ``--duration`` simulated seconds with PX4 (ULog off and on,
-one shared CPU or not) and with our autopilot over MAVLink (``--controller mavlink``), and
+Runs the ``calm`` scenario for ``--duration`` simulated seconds with PX4 (ULog off and on;
+PX4 and this process on one shared CPU, the default since the runs repeat to the bit, or on two) and with our autopilot over MAVLink (``--controller mavlink``), and
 prints for each: x real time, the start-up (simulated and wall), CPU seconds of each side and
 the bridge's lockstep counters.  Needs ``ODRC_PX4_DIR``.  Speed is machine- and load-dependent:
 read the ratios, not the absolute numbers.
@@ -31,7 +31,7 @@ def main() -> None:
     sc = load_scenario(args.scenario)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        for name, kw in (("px4 ulog off", dict(ulog=False)), ("px4 ulog off, one cpu", dict(ulog=False, one_cpu=True)),
+        for name, kw in (("px4 ulog off", dict(ulog=False)), ("px4 ulog off, two cpus", dict(ulog=False, one_cpu=False)),
                          ("px4 ulog on", dict(ulog=True))):
             r = run_px4(sc, duration_s=args.duration, out_dir=Path(tmp) / name.replace(" ", "_").replace(",", ""),
                         plots=False, progress=False, **kw)
@@ -51,7 +51,7 @@ def main() -> None:
         f = lambda x, w, d=2: f"{x:>{w}.{d}f}" if x is not None else f"{'-':>{w}}"  # noqa: E731
         print(f"{name:<26}{st:<11}{f(rtf, 7, 1)}{f(su, 11)}{f(suw, 8)}{f(cp, 8)}{f(co, 9)}{f(wall, 7, 1)}  {note}")
     px4 = rows[0][2]
-    print(f"ratio our autopilot / px4 (ulog off): {rows[-1][2] / px4:.1f}; one cpu / two: {rows[1][2] / px4:.2f}; "
+    print(f"ratio our autopilot / px4 (ulog off): {rows[-1][2] / px4:.1f}; two cpus / one: {rows[1][2] / px4:.2f}; "
           f"ulog on / off: {rows[2][2] / px4:.2f}")
 
 

@@ -23,7 +23,10 @@ Lockstep modes (an *answer* to step k is a valid HIL_ACTUATOR_CONTROLS whose
 
 * ``strict``: wait for the answer, at most ``strict_timeout_s`` (wall) per step; on timeout
   hold the last command and count ``lockstep_timeouts``.  For peers that answer every
-  HIL_SENSOR (our autopilot; PX4 multicopter/UUV allocation runs at the gyro rate).
+  HIL_SENSOR (our autopilot; PX4 multicopter/UUV allocation runs at the gyro rate), or, with
+  ``HilBridge(tick_us=...)``, for a peer that answers on its own timer (PX4's rover, 10 ms): then
+  only the steps an answer is due on are waited for (:meth:`HilBridge.next_answer_after_us`'s
+  reasoning on the timer's known period), each until the answer comes; the bound is a hang guard.
 * ``bounded``: wait at most ``min(bounded_wait_s, max(bounded_wait_min_s, 5 x the mean answer
   latency))`` (``bounded_wait_min_s`` = 0.5 ms by default),
   then hold the last command.  For PX4's Rover-Ackermann, whose controller runs at 100 Hz and
@@ -236,6 +239,13 @@ class HilBridge:
     neutral_when : callable () -> bool, optional
         While it returns True the rudder is neutral, whatever the last actuator message (a
         firmware that says on another link that it is disarmed: PX4's heartbeats).
+    tick_us : int, optional
+        Strict lockstep on the peer's own controller timer of this period (PX4's rover: 10 ms,
+        :class:`hil.px4_source.Px4Source`): in ``strict`` mode, wait (up to ``strict_timeout_s``,
+        a hang guard: a timeout is counted in ``lockstep_timeouts``) only on the steps an answer
+        is due on (:meth:`next_answer_after_us`, from the first answer on), and not for a peer
+        silent for ``failsafe_timeout_s`` (PX4 disarmed), as in ``bounded`` mode; every other
+        step goes on at once.
     """
 
     extra_columns = EXTRA_COLUMNS
@@ -243,9 +253,13 @@ class HilBridge:
 
     def __init__(self, config: BridgeConfig, *, stream: TextIO | None = None, listener: socket.socket | None = None,
                  on_open: Callable[[int], None] | None = None,
-                 neutral_when: Callable[[], bool] | None = None) -> None:
+                 neutral_when: Callable[[], bool] | None = None, tick_us: int | None = None) -> None:
         self.cfg = config
         self.neutral_when = neutral_when
+        self.tick_us = int(tick_us) if tick_us else None
+        #: set by the caller when it knows answers are coming before the first one has (PX4 acked
+        #: its arming): the first one is then waited for too (as while the timer is being placed)
+        self.answers_expected = False
         self.stream = stream if stream is not None else sys.stderr
         self.stats = LinkStats()
         self.faults = FaultCounters()
@@ -473,16 +487,46 @@ class HilBridge:
     def _peer_silent(self, t_sim: float) -> bool:
         """The peer sent actuators, but none for ``failsafe_timeout_s``: disarmed (PX4 sends
         HIL_ACTUATOR_CONTROLS only while armed) or hung; waiting for it would only slow the run."""
-        return (self.cfg.lockstep == "bounded" and self.cmd is not None
+        return (self._timed() and self.cmd is not None
                 and t_sim - self._cmd_t > self.cfg.failsafe_timeout_s + 1e-9)
+
+    def _timed(self) -> bool:
+        """Waits follow the peer's answer timer: bounded lockstep, or strict with ``tick_us``."""
+        return self.cfg.lockstep == "bounded" or (self.tick_us is not None and self.cfg.lockstep == "strict")
 
     def _answer_due(self, t_usec: int) -> bool:
         """Whether an answer can come for the sensor at ``t_usec``: not before the shortest
         interval between two of the peer's answers has passed since the last one (minus one
         physics step), so the steps between PX4's 100 Hz answers are not waited on."""
-        if self.cfg.lockstep != "bounded" or self._period_us is None or self._last_answer_us is None:
+        if not self._timed() or self._last_answer_us is None:
+            return True
+        if self._ticking():
+            nxt = self._next_tick_us()
+            return True if nxt is None else t_usec >= nxt
+        if self._period_us is None:
             return True
         return t_usec >= self.next_answer_after_us()
+
+    def _ticking(self) -> bool:
+        return self.tick_us is not None and self.cfg.lockstep == "strict"
+
+    def _next_tick_us(self) -> int | None:
+        """With a known timer (``tick_us``): the earliest sensor time the next answer can come
+        for, from the last answers that came one period apart (each places the tick within a
+        step), or None while fewer than two have (PX4's first answer comes on arming, off its
+        timer): every step is then waited on, up to 0.1 s (or ``bounded_wait_s`` if longer),
+        a miss counted in ``steps_without_answer``, not as a fault."""
+        dt, P_ = self._dt_us, self.tick_us
+        ans = list(self._answers)
+        tail = ans[-1:]
+        for a in reversed(ans[:-1]):
+            if abs(tail[0] - a - P_) >= dt:
+                break
+            tail.insert(0, a)
+        if len(tail) < 2:
+            return None
+        n = len(tail)
+        return max(a - dt + 1 + (n - i) * P_ for i, a in enumerate(tail))
 
     def next_answer_after_us(self) -> int:
         """The earliest sensor time an answer can come for.
@@ -514,7 +558,7 @@ class HilBridge:
                 and t_usec - self._last_answer_us > cfg.answer_gap_s * 1e6 and not self._peer_silent(t_sim)):
             self._in_gap = True
             self.faults.answer_gaps += 1
-        if (self.link is not None and self._first_actuator and cfg.lockstep != "off"
+        if (self.link is not None and (self._first_actuator or self.answers_expected) and cfg.lockstep != "off"
                 and not self._peer_silent(t_sim)):
             if not self._answer_due(t_usec):
                 self.steps_not_waited += 1
@@ -522,8 +566,12 @@ class HilBridge:
                 return
             pacer.reset()
             start = time.monotonic()
-            if cfg.lockstep == "strict":
+            placing = self._ticking() and self._next_tick_us() is None     # the timer's phase not known yet
+            guard = cfg.lockstep == "strict" and not placing
+            if guard:
                 bound = cfg.strict_timeout_s
+            elif placing:
+                bound = max(cfg.bounded_wait_s, 0.1)      # a miss costs this once or twice, just after arming
             else:
                 bound = (min(cfg.bounded_wait_s, max(cfg.bounded_wait_min_s, 5.0 * self._latency))
                          if self._latency else cfg.bounded_wait_s)
@@ -535,7 +583,7 @@ class HilBridge:
                     self.round_trips += 1
                     break
                 if time.monotonic() >= deadline:
-                    if cfg.lockstep == "strict":
+                    if guard:
                         self.faults.lockstep_timeouts += 1
                     else:
                         self.bounded_misses += 1

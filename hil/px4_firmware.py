@@ -87,7 +87,11 @@ class Px4Sitl(FirmwareProcess):
     build : PX4 build folder (see :func:`find_px4`).
     run_dir : folder to run in (created).
     instance : an :class:`InstanceLock` (its number sets PX4's ports); released by ``stop``.
-    ulog : keep PX4's ULog (``SDLOG_MODE`` 0, from arming to disarming) or not (-1).
+    ulog : keep PX4's ULog (``SDLOG_MODE`` 2, from boot to shutdown) or not (-1).  Not 0 (from
+        arming): the logger, a lockstep component PX4's simulator waits for before each
+        HIL_ACTUATOR_CONTROLS, would then open its file and write its header on the wall clock
+        at arming, which held PX4's first answers back by more than 0.1 s (a run's repeatability,
+        docs/px4.md "Repeatable runs").
     extra_params : further ``param set-default`` values appended to the airframe copy.
     """
 
@@ -100,7 +104,7 @@ class Px4Sitl(FirmwareProcess):
         self.instance = instance
         self.n = instance.n
         self.ulog = bool(ulog)
-        self.extra_lines = [_param_line("SDLOG_MODE", 0 if self.ulog else -1)]
+        self.extra_lines = [_param_line("SDLOG_MODE", 2 if self.ulog else -1)]
         self.extra_lines += [_param_line(k, v) for k, v in (extra_params or {}).items()]
 
     @property
@@ -185,6 +189,58 @@ class Px4Sitl(FirmwareProcess):
             return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
         except (OSError, ValueError, IndexError):
             return None
+
+    def runnable_threads(self) -> int | None:
+        """How many threads of PX4 and of its child processes (the start-up script's shell and
+        the ``px4-<module>`` clients it runs: PX4 runs ``rcS`` in a shell of its own) are
+        running, runnable or in a disk wait now (state ``R`` or ``D`` in
+        ``/proc/<pid>/task/<tid>/stat``); None once PX4 exited (or off Linux).  Zero means
+        every one of them waits: on PX4's lockstep clock, a socket or a lock.  The task and
+        children lists are read again on each call; the open stat files are kept."""
+        if self.proc is None or self.proc.poll() is not None:
+            return None
+        fds = self.__dict__.setdefault("_stat_fds", {})
+        n = 0
+        stack, seen = [self.proc.pid], set()
+        while stack:
+            pid = stack.pop()
+            if pid in seen:
+                continue
+            seen.add(pid)
+            try:
+                tids = os.listdir(f"/proc/{pid}/task")
+            except OSError:
+                continue
+            for tid in tids:
+                for what in ("stat", "children"):
+                    key = (pid, tid, what)
+                    fd = fds.get(key)
+                    try:
+                        if fd is None:
+                            fd = fds[key] = os.open(f"/proc/{pid}/task/{tid}/{what}", os.O_RDONLY)
+                        data = os.pread(fd, 4096, 0)
+                    except OSError:
+                        if fd is not None:
+                            os.close(fds.pop(key))
+                        data = b""
+                    if what == "stat":
+                        i = data.rfind(b")")
+                        if i >= 0 and data[i + 2:i + 3] in (b"R", b"D"):
+                            n += 1
+                    else:
+                        stack.extend(int(c) for c in data.split())
+        return n
+
+    def close_stat_files(self) -> None:
+        for fd in self.__dict__.pop("_stat_fds", {}).values():
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+
+    def stop(self, *args, **kwargs):
+        self.close_stat_files()
+        return super().stop(*args, **kwargs)
 
     def ulogs(self) -> list[str]:
         """The ULog files PX4 wrote (paths), oldest first."""

@@ -23,16 +23,21 @@ plant's surge is a speed hold at the model's speed (its matrices are linearised 
 the throttle is logged (``throttle``) but not applied: PX4 is asked for the speed the hull
 has, and its speed loop sees what it asks for.
 
-Lockstep while PX4 is silent.  PX4 sends HIL_ACTUATOR_CONTROLS only while armed.  Before
-that, the bridge would free-wheel at real time; here each step waits (wall bound
-``window_wait_s``) until PX4's own clock, read from the ``time_boot_ms`` of its GCS
-telemetry (lockstep time), is within ``window_s`` of the step: PX4 never falls behind, and
-the start-up runs as fast as PX4 computes it.
+Lockstep and repeatability (docs/px4.md, "Repeatable runs": the same build, scenario and seed
+give a byte-identical log).  The bridge is in strict lockstep on PX4's 10 ms controller timer
+(``HilBridge(tick_us=PX4_ROVER_TICK_US)``): each answer PX4 computes is waited for before the
+next HIL_SENSOR.  PX4 sends HIL_ACTUATOR_CONTROLS only while armed, so during the warm-up each
+step *settles* instead: the next goes only once no thread of PX4 or of its start-up script runs
+(:meth:`Px4Source._settle`; behind it, PX4's own clock, the ``time_boot_ms`` of its GCS
+telemetry, within ``window_s`` of the step).  The client's messages go on PX4's clock and are
+taken before the next step (:meth:`Px4Offboard.barrier`); Offboard and arming go on a grid and
+are taken on the frame of PX4's COMMAND_ACK.  PX4 and this process share one CPU (``one_cpu``).
 """
 
 from __future__ import annotations
 
 import math
+import os
 import select
 import socket
 import sys
@@ -53,6 +58,9 @@ from .sensors import SensorNoise
 
 #: PX4 main mode numbers (px4_custom_mode.h): custom_mode = main << 16 | sub << 24.
 PX4_MAIN_OFFBOARD = 6
+#: PX4's rover control runs on a 10 ms timer (``ScheduleOnInterval(10_ms)`` in
+#: ``src/modules/rover_ackermann/RoverAckermann.cpp``): one HIL_ACTUATOR_CONTROLS per tick.
+PX4_ROVER_TICK_US = 10_000
 #: SET_POSITION_TARGET_LOCAL_NED type_mask: use vx, vy, vz only.
 VELOCITY_ONLY_MASK = (1 | 2 | 4) | (64 | 128 | 256) | 1024 | 2048
 
@@ -65,12 +73,14 @@ class Px4Offboard:
     """
 
     def __init__(self, instance: int, speed_m_s: float, *, setpoint_period_s: float = 0.05,
-                 retry_s: float = 1.0, stream: TextIO | None = None) -> None:
+                 retry_s: float = 0.5, barrier_timeout_s: float = 1.0, ack_grace_s: float = 0.1,
+                 stream: TextIO | None = None) -> None:
         check_range("setpoint_period_s", setpoint_period_s, 0.0, 0.5, low_open=True)
         self.target = ("127.0.0.1", GCS_PORT_BASE + instance)
         self.target_system = instance + 1                  # rcS: MAV_SYS_ID = instance + 1
         self.speed = float(speed_m_s)
         self.setpoint_period_s, self.retry_s = setpoint_period_s, retry_s
+        self.barrier_timeout_s, self.ack_grace_s = barrier_timeout_s, ack_grace_s
         self.stream = stream if stream is not None else sys.stderr
         self.stats = LinkStats()
         self.mav = new_mavlink(255, 190)
@@ -96,7 +106,13 @@ class Px4Offboard:
         self.disarms = 0
         self._last_sp: float | None = None
         self._next = {"heartbeat": -math.inf, "setpoint": -math.inf, "arm": 0.0, "mode": 0.0}
-        self._wall_hb = 0.0
+        self._step_s = 0.004                               # the physics step (set by Px4Source)
+        self.pending: tuple[int, float] | None = None      # (command, simulated time sent) awaiting its ACK
+        self._acked_at = -math.inf                         # simulated time of the last accepted command
+        self.barriers = 0
+        self.barrier_timeouts = 0
+        self._marker = 0
+        self._echo = 0
 
     @property
     def offboard(self) -> bool:
@@ -158,11 +174,15 @@ class Px4Offboard:
             self.heartbeats += 1
             self.milestones.setdefault("heartbeat_s", t_sim)
             armed = bool(m.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
+            mode = (int(m.custom_mode) >> 16) & 0xFF
+            if t_sim - self._acked_at < self.ack_grace_s - 1e-9:
+                # a heartbeat PX4 composed before the state its ACK reported had been published
+                armed, mode = armed or self.armed, mode if mode == PX4_MAIN_OFFBOARD else self.main_mode
             if self.armed and not armed:
                 self.disarms += 1
                 self._say(f"PX4 disarmed at t = {t_sim:.2f} s")
             self.armed = armed
-            self.main_mode = (int(m.custom_mode) >> 16) & 0xFF
+            self.main_mode = mode
             if armed:
                 self.milestones.setdefault("armed_s", t_sim)
             if self.offboard:
@@ -180,6 +200,58 @@ class Px4Offboard:
             self.acks.append((int(m.command), int(m.result)))
             self.last_ack[int(m.command)] = int(m.result)
             del self.acks[:-50]
+            self._ack(int(m.command), int(m.result), t_sim)
+        elif t == "TIMESYNC":
+            if int(m.tc1) != 0 and 0 < int(m.ts1) <= self._marker:
+                self._echo = max(self._echo, int(m.ts1))
+
+    def _ack(self, command: int, result: int, t_sim: float) -> None:
+        """PX4's COMMAND_ACK of the pending command: accepted means taken (commander acks
+        DO_SET_MODE and ARM_DISARM once the transition is made), so the state is set from it on
+        the frame it came, not from a later heartbeat."""
+        if self.pending is None or command != self.pending[0]:
+            return
+        self.pending = None
+        if result != mavlink2.MAV_RESULT_ACCEPTED:
+            return
+        self._acked_at = t_sim
+        if command == mavlink2.MAV_CMD_DO_SET_MODE:
+            self.main_mode = PX4_MAIN_OFFBOARD
+            self.milestones.setdefault("offboard_ack_s", t_sim)
+            self.milestones.setdefault("offboard_s", t_sim)
+        elif command == mavlink2.MAV_CMD_COMPONENT_ARM_DISARM:
+            self.armed = True
+            self.milestones.setdefault("armed_ack_s", t_sim)
+            self.milestones.setdefault("armed_s", t_sim)
+
+    def _grid(self, t_sim: float) -> float:
+        """The next point of the command grid (multiples of ``retry_s``) after ``t_sim``."""
+        return (math.floor(t_sim / self.retry_s + 1e-9) + 1) * self.retry_s
+
+    def _on_grid(self, t_sim: float) -> bool:
+        """``t_sim`` is the first step at or after a multiple of ``retry_s`` (steps of 4 ms):
+        commands go on a grid of PX4's clock, not on the step a heartbeat happened to be read."""
+        n = math.floor(t_sim / self.retry_s + 1e-9)
+        return n >= 1 and t_sim - n * self.retry_s < self._step_s - 1e-9
+
+    def barrier(self, t_sim: float) -> bool:
+        """Wait (wall bound ``barrier_timeout_s``, counted in ``barrier_timeouts``) until PX4's
+        MAVLink receiver has handled everything sent so far: a TIMESYNC request (tc1 = 0, ts1 = a
+        marker) is answered by that thread as it reads it (``MavlinkTimesync::handle_message``),
+        after the messages before it, whose uORB topics it has then published."""
+        if self.sock is None:
+            return False
+        self._marker += 1
+        self.barriers += 1
+        self._send(self.mav.timesync_encode(0, self._marker))
+        deadline = time.monotonic() + self.barrier_timeout_s
+        while self._echo < self._marker:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                self.barrier_timeouts += 1
+                return False
+            self.poll(t_sim, min(left, 0.05))
+        return True
 
     def _statustext(self, m, t_sim: float) -> None:
         """One STATUSTEXT; a long text comes in 50-character pieces with the same ``id``
@@ -254,14 +326,19 @@ class Px4Offboard:
             asked += f"; disarmed {self.disarms} time{'s' if self.disarms != 1 else ''}, not re-armed"
         return done, f"not {what}", asked
 
-    def update(self, t_sim: float) -> None:
-        """Poll, then send what is due at simulated time ``t_sim`` (never blocks)."""
+    def update(self, t_sim: float) -> bool:
+        """Poll, then send what is due at simulated time ``t_sim``, all on simulated time: the
+        heartbeat every 1 s, the set-point every ``setpoint_period_s``, Offboard and arming
+        on a ``retry_s`` grid, one command at a time (the next only after PX4's ACK of the last,
+        :meth:`_ack`).  Once PX4's GCS link is up, what was sent is followed by a
+        :meth:`barrier`, so PX4 has taken it before the next physics step.  Returns whether
+        anything was sent."""
         self.poll(t_sim)
         nxt = self._next
-        now = time.monotonic()
-        if t_sim >= nxt["heartbeat"] or (self.heartbeats == 0 and now - self._wall_hb > 0.2):
+        sent = False
+        if t_sim >= nxt["heartbeat"]:
             nxt["heartbeat"] = t_sim + 1.0
-            self._wall_hb = now
+            sent = True
             self._send(self.mav.heartbeat_encode(mavlink2.MAV_TYPE_GCS, mavlink2.MAV_AUTOPILOT_INVALID, 0, 0,
                                                  mavlink2.MAV_STATE_ACTIVE))
         if t_sim >= nxt["setpoint"]:
@@ -275,19 +352,28 @@ class Px4Offboard:
                 VELOCITY_ONLY_MASK, 0.0, 0.0, 0.0, self.speed * math.cos(psi), self.speed * math.sin(psi), 0.0,
                 0.0, 0.0, 0.0, 0.0, 0.0))
             self.setpoints_sent += 1
-        if self.heartbeats == 0 or self.setpoints_sent < 10:
-            return
-        if not self.offboard and t_sim >= nxt["mode"]:
-            nxt["mode"] = t_sim + self.retry_s
-            self.commands_sent["offboard"] += 1
-            self._send(self.mav.command_long_encode(self.target_system, 1, mavlink2.MAV_CMD_DO_SET_MODE, 0,
-                                                    mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, PX4_MAIN_OFFBOARD,
-                                                    0, 0, 0, 0, 0))
-        if self.offboard and not self.armed and t_sim >= nxt["arm"] and self.disarms == 0:
-            nxt["arm"] = t_sim + self.retry_s
-            self.commands_sent["arm"] += 1
-            self._send(self.mav.command_long_encode(self.target_system, 1, mavlink2.MAV_CMD_COMPONENT_ARM_DISARM,
-                                                    0, 1, 0, 0, 0, 0, 0, 0))
+            sent = True
+        if self.pending is not None and t_sim - self.pending[1] > self.retry_s:
+            self.pending = None                            # never answered: asked again on the grid
+        if self.heartbeats and self.setpoints_sent >= 10 and self.pending is None and self._on_grid(t_sim):
+            if not self.offboard and t_sim >= nxt["mode"]:
+                nxt["mode"] = self._grid(t_sim)
+                self.commands_sent["offboard"] += 1
+                self.pending = (mavlink2.MAV_CMD_DO_SET_MODE, t_sim)
+                self._send(self.mav.command_long_encode(self.target_system, 1, mavlink2.MAV_CMD_DO_SET_MODE, 0,
+                                                        mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                                                        PX4_MAIN_OFFBOARD, 0, 0, 0, 0, 0))
+                sent = True
+            elif self.offboard and not self.armed and t_sim >= nxt["arm"] and self.disarms == 0:
+                nxt["arm"] = self._grid(t_sim)
+                self.commands_sent["arm"] += 1
+                self.pending = (mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, t_sim)
+                self._send(self.mav.command_long_encode(self.target_system, 1,
+                                                        mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0))
+                sent = True
+        if sent and self.heartbeats:
+            self.barrier(t_sim)
+        return sent
 
     def _say(self, text: str) -> None:
         print(f"odrc px4: {text}", file=self.stream, flush=True)
@@ -297,6 +383,7 @@ class Px4Offboard:
                 "milestones": dict(self.milestones), "setpoints_sent": self.setpoints_sent,
                 "max_setpoint_gap_s": self.max_setpoint_gap_s, "commands_sent": dict(self.commands_sent),
                 "disarms": self.disarms, "acks": [list(a) for a in self.acks[-10:]], "prearm_ok": self.prearm_ok,
+                "barriers": self.barriers, "barrier_timeouts": self.barrier_timeouts,
                 "statustext": [[round(t, 3), s] for t, s in self.statustext[-10:]],
                 "link": self.stats.as_dict()}
 
@@ -334,15 +421,22 @@ class Px4Source(FirmwareSource):
     Parameters
     ----------
     firmware : PX4 build folder, or None for ``$ODRC_PX4_DIR``.
-    ulog : keep PX4's ULog (``SDLOG_MODE`` 0) in ``<out>/px4/work/log``; False: ``SDLOG_MODE -1``.
+    ulog : keep PX4's ULog (``SDLOG_MODE`` 2: from boot) in ``<out>/px4/work/log``; False: ``SDLOG_MODE -1``.
     config : bridge options (host and port are set here: 127.0.0.1, 4560 + instance).
     window_s : how far (simulated s) the plant may run ahead of PX4's clock.
     window_wait_s : wall bound of one wait for PX4's clock; then the step goes anyway.
     startup_max_s : simulated seconds PX4 gets to be armed in Offboard.
     extra_params : ``param set-default`` values appended to the run's airframe copy.
     one_cpu : run this thread and PX4 (all its threads inherit the mask) on one CPU from
-        ``start`` to ``finish`` (:func:`hil.placement.shared_cpu`): in lockstep they mostly
-        take turns (``bench/px4_speed.py`` measures both ways).
+        ``start`` to ``finish`` (:func:`hil.placement.shared_cpu`; default on): in lockstep
+        they mostly take turns (``bench/px4_speed.py`` measures both ways), and on one CPU the
+        threads one HIL_SENSOR wakes in PX4 run in the same order every run (on two, runs part
+        after a few seconds: docs/px4.md, "Repeatable runs").
+    settle : after which steps to wait until every PX4 thread waits
+        (:meth:`hil.px4_firmware.Px4Sitl.runnable_threads` is 0) before the next: ``"warmup"``
+        (default: the boot, whose start-up script runs on the wall clock, and the commands),
+        ``"always"`` (every step of the run too), ``"off"``.
+    settle_timeout_s : wall bound of one such wait (a timeout is counted, ``settle_timeouts``).
     """
 
     name = "PX4"
@@ -354,13 +448,27 @@ class Px4Source(FirmwareSource):
 
     def __init__(self, firmware: str | Path | None = None, *, ulog: bool = True, config: BridgeConfig | None = None,
                  window_s: float = 0.06, window_wait_s: float = 2.0, startup_max_s: float = 120.0,
-                 extra_params: dict | None = None, one_cpu: bool = False, stream: TextIO | None = None) -> None:
+                 extra_params: dict | None = None, one_cpu: bool = True, settle: str = "warmup",
+                 settle_timeout_s: float = 1.0, stream: TextIO | None = None) -> None:
         from dataclasses import replace
 
         super().__init__(one_cpu=one_cpu, startup_max_s=startup_max_s, stream=stream)
         base = config if config is not None else BridgeConfig(noise=SensorNoise())
+        # strict lockstep on PX4's 10 ms controller timer (HilBridge at_ticks): each answer PX4
+        # computes is waited for before the next HIL_SENSOR; the bound is a hang guard
         self.bridge_config = replace(base, host="127.0.0.1", port=0, allow_remote=False, wait_for_peer=True,
-                                     connect_timeout_s=base.connect_timeout_s or 60.0, speed_factor=math.inf)
+                                     connect_timeout_s=base.connect_timeout_s or 60.0, speed_factor=math.inf,
+                                     lockstep="off" if base.lockstep == "off" else "strict")
+        if settle not in ("warmup", "always", "off"):
+            raise ConfigError(f"settle = {settle!r}: expected warmup, always or off")
+        check_range("settle_timeout_s", settle_timeout_s, 0.0, 60.0)
+        self.settle, self.settle_timeout_s = settle, settle_timeout_s
+        #: how long PX4 must stay quiet: a thread our message or PX4's new time wakes shows as
+        #: runnable only once the kernel has delivered the wake-up (loopback TCP: a softirq)
+        self.settle_quiet_s = 0.0003
+        self.settles = 0
+        self.settle_timeouts = 0
+        self._warming = True
         check_range("window_s", window_s, 0.0, 10.0, low_open=True)
         check_range("window_wait_s", window_wait_s, 0.0, 60.0, low_open=True)
         self.firmware_path = firmware
@@ -402,9 +510,10 @@ class Px4Source(FirmwareSource):
 
         self._instance = Px4Sitl.claim_instance(usable=usable)
         self.link = HilBridge(self.bridge_config, stream=self.stream, listener=holder["sock"],
-                              neutral_when=self._disarmed)
+                              neutral_when=self._disarmed, tick_us=PX4_ROVER_TICK_US)
         self.reference = setup.reference
         self.offb = Px4Offboard(self._instance.n, setup.plant.speed_m_s, stream=self.stream)
+        self.offb._step_s = setup.plant.physics_dt_s
         return self.link.prepare(plant, setup)
 
     def make_firmware(self, out_dir: Path) -> Px4Sitl:
@@ -448,8 +557,37 @@ class Px4Source(FirmwareSource):
             raise LinkClosed("PX4's simulator connection closed" + (f" ({why})" if why else ""))
         shifted = _Moved(meas, self._turn, self._offset) if (self._turn, self._offset) != (0.0, (0.0, 0.0)) else meas
         rudder = bridge.exchange(shifted, k + self._k0, last)
-        ob.update((t_usec - 1_000_000) * 1e-6)            # PX4's time: continuous across the reset
+        bridge.answers_expected = ob.armed                 # PX4 answers from its arming on: wait for the first
+        settle = self.settle == "always" or (self.settle == "warmup" and self._warming)
+        if settle:
+            self._settle()
+        if ob.update((t_usec - 1_000_000) * 1e-6) and settle:   # PX4's time: continuous across the reset
+            self._settle()
         return rudder
+
+    def _settle(self) -> None:
+        """Wait until every PX4 thread waits (module docstring of :mod:`hil.px4_firmware`:
+        :meth:`~hil.px4_firmware.Px4Sitl.runnable_threads`), at most ``settle_timeout_s``: what
+        this step's time and messages woke in PX4 has run before the next step."""
+        fw = self.firmware
+        if fw is None:
+            return
+        self.settles += 1
+        start = time.monotonic()
+        deadline = start + self.settle_timeout_s
+        quiet_since = None
+        while True:
+            now = time.monotonic()
+            if fw.runnable_threads():
+                quiet_since = None
+            elif quiet_since is None:
+                quiet_since = now
+            elif now - quiet_since >= self.settle_quiet_s:
+                return                                     # quiet for settle_quiet_s: a wake-up in flight has shown
+            if now >= deadline:
+                self.settle_timeouts += 1
+                return
+            os.sched_yield()
 
     def _check_alive(self) -> None:
         why = self.gone()
@@ -483,6 +621,7 @@ class Px4Source(FirmwareSource):
     def warmed_up(self, start, end, steps: int) -> None:
         """PX4's clock goes on (the step count); its world is turned and shifted for the reset."""
         self._k0 += steps
+        self._warming = False
         # The run loop now resets the plant to ``start``: turn and shift PX4's world so that the
         # hull is where, and heads where, PX4 last saw it (without this, PX4 saw the heading jump
         # back at t = 0 by what the sea turned the hull during the start-up: 0.2-3.8 deg measured,
@@ -524,6 +663,7 @@ class Px4Source(FirmwareSource):
         return {"offboard": self.offb.summary() if self.offb else None,
                 "reset_heading_jump_deg": self.reset_heading_jump_deg,
                 "window_waits": self.window_waits, "window_timeouts": self.window_timeouts,
+                "settle": self.settle, "settles": self.settles, "settle_timeouts": self.settle_timeouts,
                 "instance": fw.n if fw else None, "shared_cpu": self.cpu,
                 "cpu_s": {"px4": fw.cpu_s() if fw else None,
                           "odrc": time.process_time() - self._cpu0 if self._cpu0 is not None else None}}
@@ -548,7 +688,8 @@ class Px4Source(FirmwareSource):
 def run_px4(sc, *, firmware: str | Path | None = None, duration_s: float | None = None,
             out_dir: str | Path | None = None, seed: int | None = None, plots: bool = True,
             progress: bool | None = None, ulog: bool = True, extra_params: dict | None = None,
-            one_cpu: bool = False, startup_max_s: float = 120.0, stream: TextIO | None = None):
+            one_cpu: bool = True, startup_max_s: float = 120.0, settle: str = "warmup",
+            stream: TextIO | None = None):
     """``odrc run --controller px4``: scenario ``sc`` flown by PX4 SITL in Offboard.
 
     Starts PX4 (``firmware``, default ``$ODRC_PX4_DIR``) in ``<out>/px4/``, runs its start-up in
@@ -558,6 +699,6 @@ def run_px4(sc, *, firmware: str | Path | None = None, duration_s: float | None 
     (:meth:`Px4Source.not_steering`).  Returns an :class:`odrc.run_loop.RunResult`.
     """
     src = Px4Source(firmware, ulog=ulog, extra_params=extra_params, one_cpu=one_cpu, startup_max_s=startup_max_s,
-                    stream=stream)
+                    settle=settle, stream=stream)
     return run_source(sc, src, "px4", duration_s=duration_s, out_dir=out_dir, seed=seed, plots=plots,
                       progress=progress, stream=stream)

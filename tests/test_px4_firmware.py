@@ -316,7 +316,7 @@ def test_tuned_px4_holds_each_heading_step_within_3_deg(tmp_path):
         worst[t_next] = float(np.abs(e[window]).max())
     print(f"\nmax |heading error| over the 3 s before each next step (deg): {worst}")
     assert all(w < 3.0 for w in worst.values()), worst
-    assert e[(t > 10) & (t < 50)].max() < 3.0                   # the +30 deg step overshoots < 3 deg
+    assert e[(t > 10) & (t < 50 - 1e-6)].max() < 3.0            # the +30 deg step overshoots < 3 deg
 
 
 def test_committed_px4_baselines_pass(tmp_path, capsys):

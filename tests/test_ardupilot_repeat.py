@@ -9,14 +9,12 @@ made repeatable (what is tied to which simulated time, what evidence the client 
 
 from __future__ import annotations
 
-import json
 import os
-from pathlib import Path
 
 import pytest
 
 from hil.ardupilot_firmware import ENV_VAR
-from odrc.cli import main
+from repeat_check import assert_same_run, one_run
 
 #: Entries of ``metrics.json`` that are not part of the run's result, by dotted path.
 #: Wall clock (they measure the machine, not the run):
@@ -47,40 +45,17 @@ def firmware():
     return path
 
 
-def flatten(obj, prefix: str = "") -> dict:
-    """``{dotted path: value}`` of a JSON object (lists kept whole)."""
-    if isinstance(obj, dict):
-        out = {}
-        for k, v in obj.items():
-            out.update(flatten(v, f"{prefix}{k}."))
-        return out
-    return {prefix[:-1]: obj}
-
-
-def one_run(out: Path, scenario: str, seed: int, duration_s: float | None) -> tuple[bytes, dict]:
-    args = ["run", "--scenario", scenario, "--controller", "ardupilot", "--seed", str(seed), "--out", str(out),
-            "--no-plots", "--quiet"]
-    if duration_s is not None:
-        args += ["--duration", f"{duration_s:g}"]
-    assert main(args) == 0
-    return (out / "log.csv").read_bytes(), flatten(json.loads((out / "metrics.json").read_text()))
-
-
 def test_excluded_fields_exist_and_nothing_else_is_left_out(firmware, tmp_path):
     """Two runs of heading-steps with the same seed: ``log.csv`` byte for byte, and every entry
     of ``metrics.json`` equal but the :data:`EXCLUDED` ones (which must exist: a renamed field
     would otherwise leave the comparison silently).  heading-steps' whole 100 s, its steps of
     30 and -45 deg included, about 143 s simulated per run with the start-up."""
-    log_a, m_a = one_run(tmp_path / "a", "heading-steps", 3, None)
-    log_b, m_b = one_run(tmp_path / "b", "heading-steps", 3, None)
+    a = one_run(tmp_path / "a", "ardupilot", "heading-steps", 3, None)
+    b = one_run(tmp_path / "b", "ardupilot", "heading-steps", 3, None)
+    m_a = a[1]
     assert m_a["status"] == "completed" and m_a["lockstep_faults"] == 0, m_a.get("message")
     assert m_a["steps"] == 25000 and m_a["startup_s"] > 30
-    missing = sorted(k for k in EXCLUDED if k not in m_a)
-    assert not missing, f"excluded fields not in metrics.json: {missing}"
-    assert log_a == log_b, "log.csv differs: " + first_difference(log_a, log_b)
-    assert set(m_a) == set(m_b)
-    differ = {k: (m_a[k], m_b[k]) for k in m_a if k not in EXCLUDED and m_a[k] != m_b[k]}
-    assert not differ, differ
+    assert_same_run(a, b, EXCLUDED)
     # what the client saw of ArduPilot, on its clock, is compared too (above): the milestones,
     # the ACKs that ended each command's wait, ArduPilot's status texts
     gcs = "ardupilot.gcs."
@@ -93,18 +68,7 @@ def test_excluded_fields_exist_and_nothing_else_is_left_out(firmware, tmp_path):
 def test_moderate_sea_repeats_too(firmware, tmp_path):
     """The issue's case (moderate, seed 1), shortened to 30 s: a sea that moves the hull from
     the first frame, the same bits twice."""
-    log_a, m_a = one_run(tmp_path / "a", "moderate", 1, 30.0)
-    log_b, m_b = one_run(tmp_path / "b", "moderate", 1, 30.0)
-    assert m_a["status"] == "completed" and m_a["lockstep_faults"] == 0
-    assert log_a == log_b, "log.csv differs: " + first_difference(log_a, log_b)
-    assert {k: v for k, v in m_a.items() if k not in EXCLUDED} == {k: v for k, v in m_b.items() if k not in EXCLUDED}
-
-
-def first_difference(a: bytes, b: bytes) -> str:
-    la, lb = a.decode().splitlines(), b.decode().splitlines()
-    for i, (x, y) in enumerate(zip(la, lb)):
-        if x != y:
-            cols = la[0].split(",")
-            d = [f"{c}: {u} != {v}" for c, u, v in zip(cols, x.split(","), y.split(",")) if u != v]
-            return f"line {i + 1}: " + "; ".join(d)
-    return f"{len(la)} lines against {len(lb)}"
+    a = one_run(tmp_path / "a", "ardupilot", "moderate", 1, 30.0)
+    b = one_run(tmp_path / "b", "ardupilot", "moderate", 1, 30.0)
+    assert a[1]["status"] == "completed" and a[1]["lockstep_faults"] == 0
+    assert_same_run(a, b, EXCLUDED)

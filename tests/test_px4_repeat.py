@@ -10,14 +10,12 @@ skipped, naming it, only when it is unset.  About 2 x 6 s of wall time.
 
 from __future__ import annotations
 
-import json
 import os
-from pathlib import Path
 
 import pytest
 
 from hil.px4_firmware import ENV_VAR
-from odrc.cli import main
+from repeat_check import assert_same_run, one_run
 
 #: Entries of ``metrics.json`` that are not part of the run's result, by dotted path.
 #: Wall clock (they measure the machine, not the run):
@@ -51,47 +49,16 @@ def firmware():
     return path
 
 
-def flatten(obj, prefix: str = "") -> dict:
-    """``{dotted path: value}`` of a JSON object (lists kept whole)."""
-    if isinstance(obj, dict):
-        out = {}
-        for k, v in obj.items():
-            out.update(flatten(v, f"{prefix}{k}."))
-        return out
-    return {prefix[:-1]: obj}
-
-
-def one_run(out: Path, scenario: str, seed: int, duration_s: float) -> tuple[bytes, dict]:
-    args = ["run", "--scenario", scenario, "--controller", "px4", "--seed", str(seed), "--out", str(out),
-            "--no-plots", "--quiet", "--duration", f"{duration_s:g}"]
-    assert main(args) == 0
-    return (out / "log.csv").read_bytes(), flatten(json.loads((out / "metrics.json").read_text()))
-
-
-def first_difference(a: bytes, b: bytes) -> str:
-    la, lb = a.decode().splitlines(), b.decode().splitlines()
-    for i, (x, y) in enumerate(zip(la, lb)):
-        if x != y:
-            cols = la[0].split(",")
-            d = [f"{c}: {u} != {v}" for c, u, v in zip(cols, x.split(","), y.split(",")) if u != v]
-            return f"line {i + 1}: " + "; ".join(d[:8])
-    return f"{len(la)} lines against {len(lb)}"
-
-
 def test_two_heading_steps_runs_are_identical(firmware, tmp_path):
     """heading-steps, seed 1, its first 40 s (the hold and the +30 deg step), with PX4's ULog on
     as ``odrc run`` has it: ``log.csv`` byte for byte, and every entry of ``metrics.json`` equal
     but the :data:`EXCLUDED` ones (which must exist: a renamed field would otherwise leave the
     comparison silently)."""
-    log_a, m_a = one_run(tmp_path / "a", "heading-steps", 1, 40.0)
-    log_b, m_b = one_run(tmp_path / "b", "heading-steps", 1, 40.0)
+    a = one_run(tmp_path / "a", "px4", "heading-steps", 1, 40.0)
+    b = one_run(tmp_path / "b", "px4", "heading-steps", 1, 40.0)
+    m_a = a[1]
     assert m_a["status"] == "completed" and m_a["lockstep_faults"] == 0, m_a.get("message")
-    missing = sorted(k for k in EXCLUDED if k not in m_a)
-    assert not missing, f"excluded fields not in metrics.json: {missing}"
-    assert log_a == log_b, "log.csv differs: " + first_difference(log_a, log_b)
-    assert set(m_a) == set(m_b)
-    differ = {k: (m_a[k], m_b[k]) for k in m_a if k not in EXCLUDED and m_a[k] != m_b[k]}
-    assert not differ, differ
+    assert_same_run(a, b, EXCLUDED)
     # the mechanism held: the boot settled, every command taken on the grid, no hang guard fired
     p = "px4."
     assert m_a[p + "settle_timeouts"] == 0 and m_a[p + "offboard.barrier_timeouts"] == 0

@@ -20,7 +20,7 @@ step the plant in lockstep until the firmware steers), why the firmware died
 ``lockstep_faults``: the number of times the firmware and the plant did not step together or a
 command from the firmware was lost: a wait that timed out, a gap in the answers, the peer
 lost or restarted, a failsafe entered, a malformed command dropped, and the source's own waits
-for the firmware that timed out (PX4's clock window).  Statistics of a healthy lockstep are not
+for the firmware that timed out (PX4's clock window, its settles and its barriers).  Statistics of a healthy lockstep are not
 faults (PX4's ``stale_actuators``, ``steps_without_answer``; ArduPilot's ``stale_repeats``),
 nor are link events the lockstep does not depend on (another sender address,
 ``peer_changes``; a failed send, ``send_errors``, which ArduPilot's resent frame,

@@ -653,7 +653,11 @@ class Px4Source(FirmwareSource):
         return self._bridge_metrics.get("faults") or {}
 
     def own_timeouts(self) -> int:
-        return self.window_timeouts
+        # every wall-clock bound that let the run go on without PX4: the clock window, a
+        # settle (the boot stepped before PX4 was idle) and a barrier (a command or set-point
+        # stepped past before PX4 read it); each makes the run depend on the machine's load
+        barrier = self.offb.barrier_timeouts if self.offb is not None else 0
+        return self.window_timeouts + self.settle_timeouts + barrier
 
     def extra_metrics(self):
         return {"bridge": self._bridge_metrics}

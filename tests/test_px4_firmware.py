@@ -321,9 +321,9 @@ def test_tuned_px4_holds_each_heading_step_within_3_deg(tmp_path):
 
 def test_committed_px4_baselines_pass(tmp_path, capsys):
     """``odrc regress --controllers px4 --scenarios heading-steps,moderate`` passes against the
-    committed baselines, two PX4 instances at once; the step counts are identical, the
-    start-up and the rudder metrics within PX4's tolerances, the heading metrics recorded
-    (odrc.regress.judge.PX4_RULES says what varies between runs and why)."""
+    committed baselines, two PX4 instances at once.  PX4's runs repeat to the bit, so the
+    heading, the rudder and the start-up are judged with the in-process tolerances (0.1 %:
+    machine differences only), which the run passes (exit 0)."""
     _build()
     import json
     from pathlib import Path
@@ -344,9 +344,5 @@ def test_committed_px4_baselines_pass(tmp_path, capsys):
         assert m["status"] == "completed" and m["lockstep_faults"] == 0 and 1.0 < m["startup_s"] < 30.0
         for name in ("steps", "rows"):
             assert m[name] == b[name]["value"], name
-        assert b["startup_s"]["direction"] == "lower" and b["startup_s"]["abs_tol"] > 0
-        for name in ("rms_rudder", "rms_rudder_rate"):
-            assert b[name]["direction"] == "lower" and 0 < b[name]["rel_tol"] <= 0.5, name
-            assert m[name] <= b[name]["value"] * (1 + b[name]["rel_tol"]) + b[name]["abs_tol"], name
-        for name in ("rms_psi_e", "max_abs_psi_e", "J"):          # PX4's yaw estimate: recorded (PX4_RULES)
-            assert b[name]["direction"] == "record" and name in m, name
+        for name in ("J", "rms_psi_e", "max_abs_psi_e", "rms_rudder", "rms_rudder_rate", "startup_s"):
+            assert b[name]["direction"] in ("lower", "equal") and b[name]["rel_tol"] <= 1e-3, name

@@ -27,6 +27,9 @@ WALL_CLOCK = {
     "bridge.round_trips_per_s_waiting": "answers / wall time spent waiting for them",
     "px4.cpu_s.px4": "CPU seconds PX4 used (/proc, 10 ms ticks)",
     "px4.cpu_s.odrc": "CPU seconds this process used",
+    "px4.offboard.link.bytes_received": "bytes of PX4's telemetry to the ground-station client: MAVLink 2 "
+                                        "trims each payload's trailing zero bytes, and some of PX4's telemetry "
+                                        "holds wall-clock values (SYS_STATUS's CPU load); the message count is compared",
 }
 #: Chosen by the machine or the caller, not by the run:
 MACHINE = {

@@ -173,14 +173,12 @@ def test_machine_dependent_metrics_are_recorded_not_judged():
         m = load_baseline(path)["metrics"]
         for key in ("wall_s", "rtf"):
             assert m[key]["direction"] == "record", (path.name, key)
-        if path.name.endswith("__px4.json"):
-            # PX4's heading depends on its EKF's yaw estimate, which varies from run to run by
-            # more than any useful tolerance (odrc.regress.judge.PX4_RULES): recorded, while
-            # its rudder is judged
-            assert m["rms_psi_e"]["direction"] == "record", path.name
-            assert m["rms_rudder"]["direction"] in ("lower", "equal"), path.name
-        else:
-            assert m["rms_psi_e"]["direction"] in ("lower", "equal"), path.name
+        # every case's heading is judged, the firmwares' too (their runs repeat to the bit)
+        assert m["rms_psi_e"]["direction"] in ("lower", "equal"), path.name
+        if path.name.endswith(("__px4.json", "__ardupilot.json")):
+            for key in ("J", "rms_psi_e", "max_abs_psi_e", "rms_rudder"):
+                assert m[key]["rel_tol"] <= 1e-3, (path.name, key)
+            assert m["lockstep_faults"]["direction"] == "lower" and m["lockstep_faults"]["value"] == 0, path.name
 
 
 # --- baseline files and the CLI's input errors -----------------------------------------------

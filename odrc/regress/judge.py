@@ -60,58 +60,21 @@ DEFAULT_RULES: dict[str, Rule] = {
     # Machine-dependent: recorded, never judged.
     "wall_s": Rule("record"), "rtf": Rule("record"), "controller_wall_s_mean": Rule("record"),
     "startup_wall_s": Rule("record"),
-    # External firmware (ardupilot): its start-up before t = 0 in simulated seconds is decided
-    # by its EKF in lockstep (the same in every run measured); lockstep faults (repeated,
-    # skipped, malformed frames) must stay at zero.
+    # External firmware (ardupilot, px4): its start-up before t = 0 in simulated seconds is
+    # decided in lockstep (the same in every run measured); lockstep faults (repeated, skipped,
+    # malformed frames, timed-out waits) must stay at zero.
     "startup_s": Rule("equal", rel_tol=1e-9), "lockstep_faults": Rule("lower"),
     "controller_wall_s_p99": Rule("record"), "controller_wall_s_max": Rule("record"),
 }
-#: ArduPilot (``ardupilot``) repeats its runs to the bit since its commands are tied to the
-#: lockstep (docs/ardupilot.md, "Repeatable runs"): two regress runs of heading-steps and
-#: moderate in a row, and three pairs of tests/test_ardupilot_repeat.py, one under load, gave
-#: identical logs, a spread of 0.  So its metrics take the in-process rules above, which only
-#: absorb machine differences.  These, a firmware's rules when its runs do not repeat, are what
-#: ArduPilot had before (kept as the base of PX4's, which still does not repeat): five runs of each of heading-steps and moderate (seed 11, shipped
-#: parameters, serial and two at once) gave two outcomes each, which differ by 0.3 % (heading-
-#: steps) and 2.0 % (moderate) in J, up to 0.13 % in max |psi_e|, 0.06 % in rms psi_e, IAE
-#: and the rudder metrics, and 0.07 points of saturation; the start-up length and the frame
-#: counts were identical.  The two outcomes part during the start-up (ArduPilot's steering
-#: and yaw estimate already differ in the first row at t = 0), and the client saw the EKF's
-#: "using GPS" report at 41.3 s in one run and 41.7 s in another: MAVLink runs over TCP beside
-#: the lockstep, not in it, so when ArduPilot's reports reach the client, and so the frame on
-#: which its mode and arm commands land, depends on the host's load.  These tolerances are 2.5-8x that spread, still far below what a
-#: change of gains does (retuning moved J by 25 % and rms psi_e by 4 % on heading-steps).
-FIRMWARE_RULES: dict[str, Rule] = {
-    "J": Rule("lower", rel_tol=0.05, abs_tol=1e-6),
-    "rms_psi_e": Rule("lower", rel_tol=0.005, abs_tol=1e-6), "max_abs_psi_e": Rule("lower", rel_tol=0.01, abs_tol=1e-6),
-    "iae_psi_e": Rule("lower", rel_tol=0.005, abs_tol=1e-6), "rms_rudder": Rule("lower", rel_tol=0.005, abs_tol=1e-6),
-    "rms_rudder_rate": Rule("lower", rel_tol=0.005, abs_tol=1e-6),
-    "saturated_fraction": Rule("lower", abs_tol=5e-3),
-    "settling_time_s": Rule("lower", rel_tol=0.05, abs_tol=2.0),
-}
-#: PX4 SITL (``px4``) on top of :data:`FIRMWARE_RULES`.  PX4's runs do not repeat to the bit:
-#: its start-up is not decided to the frame (armed 3.75-4.94 s after boot: the Offboard
-#: client's mode and arm commands travel over UDP beside the lockstep, and PX4's modules run in
-#: threads on its clock), and its EKF's yaw estimate in the sea carries that into the run.
-#: Three runs of each case (seed 11, shipped airframe, two at once, 6-DOF plant; docs/px4.md,
-#: "Regression"), spread (max - min over min): heading-steps IAE 4.6 %, rms psi_e 1.7 %,
-#: rudder 1.5-1.6 %, J 51 %; moderate max |psi_e| 37 %, IAE 31 %, rms psi_e 24 %, rms rudder
-#: 14 %, rudder rate 8 %, J 8.5x.  Eight runs of moderate (seed 11) in all gave rms psi_e
-#: 0.071-0.42 rad: the error of PX4's yaw *estimate* (4-26 deg; PX4 holds its own estimate to
-#: within 1 deg), which no tolerance of a regression check covers.  So the heading metrics of a
-#: PX4 case are recorded, not judged (heading-steps' heading is judged by the 3 deg criterion
-#: of tests/test_px4_firmware.py instead), and what is judged is what repeats: the rudder
-#: (about twice its spread), the start-up (may grow by 2 s), the lockstep faults (stay 0) and
-#: the counts.
-PX4_RULES: dict[str, Rule] = {
-    "startup_s": Rule("lower", abs_tol=2.0),
-    "J": Rule("record"), "rms_psi_e": Rule("record"), "max_abs_psi_e": Rule("record"), "iae_psi_e": Rule("record"),
-    "settling_time_s": Rule("record"),
-    "rms_rudder": Rule("lower", rel_tol=0.30, abs_tol=1e-6), "rms_rudder_rate": Rule("lower", rel_tol=0.15, abs_tol=1e-6),
-    "saturated_fraction": Rule("lower", abs_tol=5e-3),
-}
 #: External pilots whose runs do not repeat to the bit: their rules, before :data:`DEFAULT_RULES`.
-PILOT_RULES: dict[str, dict[str, Rule]] = {"px4": {**FIRMWARE_RULES, **PX4_RULES}}
+#: Empty: both firmwares repeat their runs to the bit since their commands are tied to the
+#: lockstep (docs/ardupilot.md and docs/px4.md, "Repeatable runs"; ArduPilot since issue 17
+#: part 1, PX4 since part 2), so their heading, rudder and start-up take the in-process rules
+#: above, which only absorb machine differences.  A wall-clock bound that let a firmware run go
+#: on without the firmware is a lockstep fault (``lockstep_faults`` must stay 0), so a run that
+#: could have parted from its baseline says why.  What the wide rules were, and the spreads that
+#: set them: docs/px4.md, "Regression".
+PILOT_RULES: dict[str, dict[str, Rule]] = {}
 #: A numeric metric nobody has classified yet is judged two-sided, like a tracking metric.
 UNKNOWN_NUMERIC_RULE = Rule("equal", rel_tol=1e-3, abs_tol=1e-6)
 
@@ -123,7 +86,7 @@ def is_number(v: Any) -> bool:
 
 def rule_for(name: str, value: Any, controller: str) -> Rule:
     """The default rule of a metric; every judged metric of a manoeuvre is two-sided; a pilot
-    whose runs do not repeat takes its :data:`PILOT_RULES` first (PX4's)."""
+    whose runs do not repeat takes its :data:`PILOT_RULES` first (none does now)."""
     rule = PILOT_RULES.get(controller, {}).get(name) or DEFAULT_RULES.get(name)
     if rule is None:
         rule = UNKNOWN_NUMERIC_RULE if is_number(value) else Rule("equal")

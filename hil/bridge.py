@@ -109,6 +109,9 @@ class BridgeConfig:
     noise, rates, mag_field, origin : sensor synthesis (:mod:`hil.sensors`).  ``mag_field`` None (the
         default) is the field PX4's EKF2 expects at ``origin``: PX4's own world-magnetic-model table
         there (:func:`hil.sensors.px4_table_field`); a :class:`MagneticField` is sent as given.
+    px4_fifo_rounding : send the gyro and accelerometer moved half a step of PX4's int16 FIFO
+        away from zero, so that PX4's truncation into it rounds (:func:`hil.protocol.hil_sensor`;
+        default on: the peer of this bridge is PX4; off for a peer that reads the floats).
     signing_key : 32-byte MAVLink 2 key; then everything sent is signed and unsigned input refused.
     tlog : write ``link.tlog`` in the output folder.
     system_id, component_id : our MAVLink address (Gazebo-classic uses 1/200).
@@ -141,6 +144,7 @@ class BridgeConfig:
     noise: SensorNoise = field(default_factory=SensorNoise)
     rates: SensorRates = field(default_factory=SensorRates)
     mag_field: MagneticField | str | None = None
+    px4_fifo_rounding: bool = True
     origin: GeoOrigin = field(default_factory=GeoOrigin)
     signing_key: bytes | None = None
     tlog: bool = True
@@ -657,7 +661,7 @@ class HilBridge:
                 out.append(P.odrc_truth(mav, t_usec, meas))
         if sample.gps is not None:
             out.append(P.hil_gps(mav, t_usec, sample))
-        out.append(P.hil_sensor(mav, t_usec, sample))
+        out.append(P.hil_sensor(mav, t_usec, sample, px4_fifo_rounding=self.cfg.px4_fifo_rounding))
         return out
 
     # -- the run loop's rudder source ----------------------------------------------------------

@@ -34,7 +34,8 @@ DEFAULT_JSON_LISTEN = "udp:127.0.0.1:9002"
 PROTOCOLS = ("px4", "ardupilot-json")
 #: ``odrc hil`` options of PX4's simulator protocol (MAVLink, sensors, lockstep): with
 #: ``--protocol ardupilot-json`` they are refused rather than silently ignored (argparse dests).
-PX4_ONLY_OPTIONS = ("signing_key", "steering_channel", "steering_reversed", "mag_field", "spin_us", "lockstep",
+PX4_ONLY_OPTIONS = ("signing_key", "steering_channel", "steering_reversed", "mag_field", "no_px4_fifo_rounding",
+                    "spin_us", "lockstep",
                     "timeout", "bound_ms", "first_actuator_wait", "failsafe", "failsafe_timeout", "speed", "no_wait",
                     "connect_timeout", "throttle_channel", "noise", "origin", "log_period", "no_tlog")
 
@@ -128,6 +129,10 @@ def _common(p: argparse.ArgumentParser) -> None:
                    help="geomagnetic field: px4 = PX4's own world-magnetic-model table at --origin (what its "
                         "EKF2 expects; default of odrc hil), wmm = WMM2025 at Monterey Bay, 2026.0 (default of "
                         "odrc autopilot, whose estimator adds its declination), or N,E,D in gauss")
+    p.add_argument("--no-px4-fifo-rounding", action="store_true",
+                   help="send the gyro and accelerometer as synthesized; by default each is moved half a step "
+                        "of PX4's int16 IMU FIFO away from zero, so that PX4's truncation into it rounds "
+                        "(docs/px4.md, 'The gyro PX4 integrates')")
     p.add_argument("--spin-us", type=float, default=0.0, metavar="US",
                    help="busy-poll the link this long before sleeping (lower lockstep latency on VMs, more CPU)")
 
@@ -226,6 +231,7 @@ def bridge_config_from_args(args) -> Any:
                         wait_for_peer=not args.no_wait, connect_timeout_s=args.connect_timeout,
                         channels=_channels(args), log_period_s=args.log_period,
                         noise=SensorNoise().scaled(args.noise), mag_field=_mag(args),
+                        px4_fifo_rounding=not args.no_px4_fifo_rounding,
                         origin=_origin(args.origin) if args.origin else GeoOrigin(),
                         signing_key=_signing(args), tlog=not args.no_tlog, spin_s=_spin(args))
 
@@ -371,7 +377,8 @@ def run_mavlink(scenario, *, state: str = "truth", duration_s: float | None = No
     cfg = BridgeConfig(host="127.0.0.1", port=0, lockstep=lockstep, strict_timeout_s=strict_timeout_s,
                        first_actuator_wait_s=strict_timeout_s, connect_timeout_s=60.0,
                        noise=SensorNoise().scaled(noise_scale), signing_key=key, spin_s=spin_us * 1e-6,
-                       mag_field=EARTH_FIELD)    # our autopilot's estimator adds WMM2025's declination
+                       mag_field=EARTH_FIELD,    # our autopilot's estimator adds WMM2025's declination
+                       px4_fifo_rounding=False)  # and reads the floats
     cmd = autopilot_command(sc_path, state=state, controller=name, gcs=gcs, spin_us=spin_us, seed=seed,
                             signing_key_file=signing_key_file)
     source = AutopilotSource(cfg, cmd, out / "autopilot.log", one_cpu=autopilot_cpu == "same",

@@ -62,9 +62,36 @@ def physics_dt_us(dt_s: float) -> int:
     return n
 
 
-def hil_sensor(mav, time_usec: int, s: SensorSample):
-    """HIL_SENSOR (107), id 0 (the instance that steps PX4's lockstep clock)."""
-    return mav.hil_sensor_encode(int(time_usec), *(float(x) for x in s.accel), *(float(x) for x in s.gyro),
+#: PX4's simulated IMU 0 (``SimulatorMavlink::update_sensors``,
+#: ``src/modules/simulation/simulator_mavlink/SimulatorMavlink.cpp``, v1.14 to main of 2025) is a
+#: FIFO of int16 samples: ``x[0] = xgyro / GYRO_FIFO_SCALE`` with ``GYRO_FIFO_SCALE =
+#: radians(2000 / 32768)`` rad/s, and ``xacc / ACCEL_FIFO_SCALE`` with ``CONSTANTS_ONE_G / 2048``
+#: m/s^2.  The float-to-int16 conversion truncates toward zero, which takes half a step
+#: (5.3e-4 rad/s, 0.031 deg/s) off every turning rate: a 75 deg turn came out 0.6 deg short in
+#: PX4's gyro integral, the yaw-estimate bias after each turn of docs/px4.md.
+PX4_GYRO_FIFO_SCALE = math.radians(2000.0 / 32768.0)
+PX4_ACCEL_FIFO_SCALE = 9.80665 / 2048.0
+
+
+def away_from_zero(x: float, step: float) -> float:
+    """``x`` moved half a ``step`` away from zero, so that a conversion that truncates toward
+    zero in units of ``step`` (PX4's int16 FIFO) rounds to the nearest step instead."""
+    return x + math.copysign(0.5 * step, x)
+
+
+def hil_sensor(mav, time_usec: int, s: SensorSample, *, px4_fifo_rounding: bool = False):
+    """HIL_SENSOR (107), id 0 (the instance that steps PX4's lockstep clock).
+
+    ``px4_fifo_rounding``: send the gyro and the accelerometer moved half a step of PX4's int16
+    FIFO away from zero (:data:`PX4_GYRO_FIFO_SCALE`, :data:`PX4_ACCEL_FIFO_SCALE`), so that PX4's
+    truncation rounds them to the nearest step, as an IMU's converter does; for PX4 only (a peer
+    that reads the floats, such as our autopilot, would see the half step)."""
+    if px4_fifo_rounding:
+        accel = [away_from_zero(float(x), PX4_ACCEL_FIFO_SCALE) for x in s.accel]
+        gyro = [away_from_zero(float(x), PX4_GYRO_FIFO_SCALE) for x in s.gyro]
+    else:
+        accel, gyro = [float(x) for x in s.accel], [float(x) for x in s.gyro]
+    return mav.hil_sensor_encode(int(time_usec), *accel, *gyro,
                                  *(float(x) for x in s.mag), float(s.abs_pressure_hpa), 0.0,
                                  float(s.pressure_alt_m), float(s.temperature_c), int(s.fields_updated), 0)
 

@@ -17,7 +17,7 @@ import pytest
 
 from hil.bridge import BridgeConfig
 from hil.frames import quat_to_euler
-from hil.protocol import TIME_OFFSET_US
+from hil.protocol import PX4_GYRO_FIFO_SCALE, TIME_OFFSET_US
 from hil.sensors import SensorNoise
 from hil.testing import BridgeThread, RawClient, actuator_frame
 from odrc.recorder import read_log
@@ -99,7 +99,10 @@ def test_hil_sensor_gyro_and_barometer_carry_roll_rate_and_heave(beam_sea_link):
     idx, ok = _at(log, stamps)
     s = [sensors[t] for t, k in zip(stamps, ok) if k]
     xgyro = np.array([m.xgyro for m in s])
-    np.testing.assert_allclose(xgyro, log["p"][idx], atol=2e-5)          # noise off: the true FRD rate
+    # noise off: the true FRD rate, moved half a step of PX4's int16 FIFO away from zero (the
+    # bridge's default px4_fifo_rounding: PX4's truncation into the FIFO then rounds)
+    p = log["p"][idx]
+    np.testing.assert_allclose(xgyro, p + np.copysign(0.5 * PX4_GYRO_FIFO_SCALE, p), atol=2e-5)
     baro = [(m.pressure_alt, k) for m, k in zip(s, idx) if m.fields_updated & (1 << 11)]
     assert len(baro) > 100
     alt = np.array([a for a, _ in baro])

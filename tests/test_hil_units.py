@@ -471,6 +471,7 @@ def test_the_command_line_takes_its_choices_and_defaults_from_the_bridge():
                                                    cfg.first_actuator_wait_s, cfg.failsafe, cfg.failsafe_timeout_s,
                                                    cfg.speed_factor)
     assert (args.steering_channel, args.throttle_channel) == (ch.steering, ch.throttle)
+    assert (not args.no_px4_fifo_rounding) == cfg.px4_fifo_rounding
     assert cfg.port == D.PX4_SIM_PORT
     probe = "import sys, hil.cli; print('pymavlink' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)

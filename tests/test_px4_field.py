@@ -117,15 +117,16 @@ def test_odrc_hil_mag_field_option():
         _mag(ns(mag_field="wmm", origin="10,10"))
 
 
-# -- the real firmware: PX4's yaw estimate on each leg of heading-steps in calm water -------------
-# The issue's target, +-0.2 deg on every leg, is not met (the -45 deg leg: +0.3 to +0.5 deg with
-# either field, docs/px4.md "The magnetic field"); the test holds what is measured.
+# -- the real firmware: PX4's yaw estimate on each leg of heading-steps, calm and moderate -------
+# The issue's target: the mean of PX4's yaw estimate minus the true heading within +-0.2 deg on
+# every leg (docs/px4.md, "The magnetic field" and "The gyro PX4 integrates").
 
 
-@pytest.fixture(scope="module")
-def calm_steps(tmp_path_factory):
-    """heading-steps (0 -> +30 deg at 10 s -> -45 deg at 50 s, 100 s) in calm water, PX4 flying,
-    the default field (PX4's table at the origin), ULog off: about 15-25 s of wall time."""
+@pytest.fixture(scope="module", params=["calm", "moderate"])
+def steps_run(request, tmp_path_factory):
+    """heading-steps (0 -> +30 deg at 10 s -> -45 deg at 50 s, 100 s) with the sea of ``calm`` or
+    ``moderate``, PX4 flying, the bridge's defaults (PX4's table field, the FIFO rounding), ULog
+    off: about 10 s of wall time each."""
     path = os.environ.get("ODRC_PX4_DIR")
     if not path:
         pytest.skip("ODRC_PX4_DIR is not set: PX4's SITL build folder (bin/px4 and etc/)")
@@ -133,31 +134,57 @@ def calm_steps(tmp_path_factory):
     from odrc.recorder import read_log
     from odrc.scenario import load_scenario
 
-    sc = load_scenario("heading-steps").with_overrides({"wave": dict(load_scenario("calm").sections["wave"])})
-    result = run_px4(sc, firmware=path, out_dir=tmp_path_factory.mktemp("px4-field"), plots=False, progress=False,
-                     ulog=False)
+    sc = load_scenario("heading-steps").with_overrides({"wave": dict(load_scenario(request.param).sections["wave"])})
+    result = run_px4(sc, firmware=path, out_dir=tmp_path_factory.mktemp(f"px4-{request.param}"), plots=False,
+                     progress=False, ulog=False)
     log = read_log(result.log_path)
     err = np.degrees(np.angle(np.exp(1j * (log["px4_yaw"] - log["psi"]))))
     legs = {}
     for t0, t1 in ((0.0, 10.0), (10.0, 50.0), (50.0, 100.0 + 1e-6)):
         w = (log["t"] >= t0) & (log["t"] < t1) & np.isfinite(err)
         legs[(t0, round(t1))] = float(err[w].mean())
-    print(f"\nmean px4_yaw - psi per leg (deg): {legs}")
+    print(f"\n{request.param}: mean px4_yaw - psi per leg (deg): {legs}")
     return result, legs
 
 
-def test_px4_is_sent_its_own_table_field(calm_steps):
-    result, _ = calm_steps
+def test_px4_is_sent_its_own_table_field(steps_run):
+    result, _ = steps_run
     b = result.metrics["bridge"]
     assert result.status == "completed", result.message
     assert b["mag_field_ned_gauss"] == pytest.approx(list(PX4_FIELD.ned_gauss))
     assert b["mag_field_source"].startswith("PX4 world-magnetic-model table")
 
 
-def test_px4_yaw_estimate_per_leg_in_calm_water(calm_steps):
-    """What holds today: the hold and the +30 deg leg within 0.3 deg (measured -0.16 to -0.02),
-    the -45 deg leg (after the 75 deg turn) within 0.6 deg (+0.31 to +0.49 with either field)."""
-    _, legs = calm_steps
-    means = list(legs.values())
-    assert abs(means[0]) < 0.3 and abs(means[1]) < 0.3, legs
-    assert all(abs(m) < 0.6 for m in means), legs
+def test_px4_yaw_estimate_within_0_2_deg_on_every_leg(steps_run):
+    """The issue's target (measured: calm -0.01 / -0.15 / -0.02 deg, moderate +0.05 / -0.08 /
+    -0.03; before the FIFO rounding the -45 deg leg was +0.28 to +0.49)."""
+    result, legs = steps_run
+    assert result.status == "completed", result.message
+    assert all(abs(m) < 0.2 for m in legs.values()), legs
+
+
+def test_the_fifo_rounding_makes_px4s_truncation_round():
+    """What PX4's simulator_mavlink does with HIL_SENSOR's gyro and accelerometer (a C float to
+    int16 conversion: toward zero, in units of its FIFO scale) applied to what the bridge sends:
+    with the rounding, the nearest step; without, half a step short on average."""
+    from pymavlink.dialects.v20 import common as mavlink2
+
+    from hil import protocol as P
+    from hil.sensors import SensorSample
+
+    rng = np.random.default_rng(3)
+    mav = mavlink2.MAVLink(None)
+    for _ in range(200):
+        gyro = tuple(rng.normal(0.0, 0.1, 3))
+        accel = tuple(rng.normal(0.0, 5.0, 3))
+        s = SensorSample(accel, gyro, (0.2, 0.0, 0.4), 1013.0, 0.0, 15.0, 0, None, None, None)
+        for rounding in (True, False):
+            msg = P.hil_sensor(mav, 1_000_000, s, px4_fifo_rounding=rounding)
+            got = mav.decode(bytearray(msg.pack(mav)))
+            for sent, true, scale in ((got.xgyro, gyro[0], P.PX4_GYRO_FIFO_SCALE), (got.zgyro, gyro[2], P.PX4_GYRO_FIFO_SCALE),
+                                      (got.xacc, accel[0], P.PX4_ACCEL_FIFO_SCALE)):
+                px4 = np.trunc(np.float32(sent) / np.float32(scale))
+                if rounding:
+                    assert px4 == np.round(true / scale), (sent, true)
+                else:
+                    assert px4 == np.trunc(true / scale)

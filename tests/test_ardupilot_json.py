@@ -621,6 +621,7 @@ def test_odrc_hil_serves_ardupilots_json_protocol(tmp_path):
     (["--lockstep", "strict"], "odrc: error: --lockstep: applies to --protocol px4 only (ArduPilot's JSON backend "
                                "synthesises its sensors itself and runs in strict lockstep on frame_count)"),
     (["--noise", "0"], "odrc: error: --noise: applies to --protocol px4 only"),
+    (["--no-px4-fifo-rounding"], "odrc: error: --no-px4-fifo-rounding: applies to --protocol px4 only"),
 ])
 def test_odrc_hil_json_refuses_what_it_cannot_honour(extra, message, tmp_path):
     import subprocess

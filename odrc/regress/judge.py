@@ -66,15 +66,6 @@ DEFAULT_RULES: dict[str, Rule] = {
     "startup_s": Rule("equal", rel_tol=1e-9), "lockstep_faults": Rule("lower"),
     "controller_wall_s_p99": Rule("record"), "controller_wall_s_max": Rule("record"),
 }
-#: External pilots whose runs do not repeat to the bit: their rules, before :data:`DEFAULT_RULES`.
-#: Empty: both firmwares repeat their runs to the bit since their commands are tied to the
-#: lockstep (docs/ardupilot.md and docs/px4.md, "Repeatable runs"; ArduPilot since issue 17
-#: part 1, PX4 since part 2), so their heading, rudder and start-up take the in-process rules
-#: above, which only absorb machine differences.  A wall-clock bound that let a firmware run go
-#: on without the firmware is a lockstep fault (``lockstep_faults`` must stay 0), so a run that
-#: could have parted from its baseline says why.  What the wide rules were, and the spreads that
-#: set them: docs/px4.md, "Regression".
-PILOT_RULES: dict[str, dict[str, Rule]] = {}
 #: A numeric metric nobody has classified yet is judged two-sided, like a tracking metric.
 UNKNOWN_NUMERIC_RULE = Rule("equal", rel_tol=1e-3, abs_tol=1e-6)
 
@@ -85,9 +76,14 @@ def is_number(v: Any) -> bool:
 
 
 def rule_for(name: str, value: Any, controller: str) -> Rule:
-    """The default rule of a metric; every judged metric of a manoeuvre is two-sided; a pilot
-    whose runs do not repeat takes its :data:`PILOT_RULES` first (none does now)."""
-    rule = PILOT_RULES.get(controller, {}).get(name) or DEFAULT_RULES.get(name)
+    """The default rule of a metric; every judged metric of a manoeuvre is two-sided.
+
+    The firmwares (``ardupilot``, ``px4``) take the same rules as the in-process controllers:
+    their runs repeat to the bit since their commands are tied to the lockstep (docs/ardupilot.md
+    and docs/px4.md, "Repeatable runs"), and a wall-clock bound that let a run go on without the
+    firmware is a lockstep fault, so a run that could part from its baseline says why.  The wide
+    rules they had before, and the spreads that set them: docs/px4.md, "Regression"."""
+    rule = DEFAULT_RULES.get(name)
     if rule is None:
         rule = UNKNOWN_NUMERIC_RULE if is_number(value) else Rule("equal")
     if is_manoeuvre(controller) and rule.direction in ("lower", "higher"):

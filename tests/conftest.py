@@ -1,7 +1,10 @@
-"""Shared fixtures: the paper's numbers, copied from the paper (eq. (32)) as test data."""
+"""Shared fixtures: the paper's numbers, copied from the paper (eq. (32)) as test data, and the
+firmware builds the firmware tests need."""
 
 import numpy as np
 import pytest
+
+from firmware_builds import ardupilot_rover_or_skip, px4_dir_or_skip
 
 #: Riccati solution printed as eq. (32).
 PAPER_P = np.array([[6.5444, -13.9363, 3.1885, 0.2422],
@@ -54,3 +57,16 @@ def random_log_rows(n: int = 3001, seed: int = 4):
     psi_i = np.cumsum(rng.standard_normal(n)) * 1e-3
     rudder_cmd = np.clip(rng.standard_normal(n), -0.6, 0.6)
     return t, cols, psi_ref, psi_i, rudder_cmd, np.diag([1.0, 2.0, 3.0, 0.5]), 7.0
+
+
+# -- the real firmware builds (tests/firmware_builds.py) -----------------------------------------
+@pytest.fixture
+def ardupilot_rover() -> str:
+    """The path of ArduPilot's ardurover SITL binary; the test is skipped when it is not given."""
+    return ardupilot_rover_or_skip()
+
+
+@pytest.fixture
+def px4_build() -> str:
+    """PX4's SITL build folder; the test is skipped when it is not given."""
+    return px4_dir_or_skip()

@@ -20,6 +20,7 @@ import time
 import numpy as np
 import pytest
 
+from firmware_builds import ardupilot_rover_or_skip
 from hil.ardupilot_gcs import GcsConfig, yaw_quaternion
 from hil.ardupilot_source import ArduPilotJsonSource, ArduPilotSource, run_ardupilot
 from hil.ardupilot_json import (MAGIC_16, MAGIC_32, ArduPilotJson, JsonConfig, LockstepTimeout, PwmMap,
@@ -444,10 +445,7 @@ def test_yaw_quaternion():
 
 # -- the real ardurover flies the real plant -------------------------------------------------------
 def _binary():
-    path = os.environ.get(ENV_VAR)
-    if not path:
-        pytest.skip(f"{ENV_VAR} is not set: the path of ArduPilot's ardurover SITL binary")
-    return find_ardurover(path)
+    return find_ardurover(ardupilot_rover_or_skip())
 
 
 STEP_DEG = 30.0

@@ -9,11 +9,9 @@ made repeatable (what is tied to which simulated time, what evidence the client 
 
 from __future__ import annotations
 
-import os
 
 import pytest
 
-from hil.ardupilot_firmware import ENV_VAR
 from repeat_check import assert_same_run, one_run
 
 #: Entries of ``metrics.json`` that are not part of the run's result, by dotted path.
@@ -37,15 +35,7 @@ MACHINE = {
 EXCLUDED = {**WALL_CLOCK, **MACHINE}
 
 
-@pytest.fixture
-def firmware():
-    path = os.environ.get(ENV_VAR)
-    if not path:
-        pytest.skip(f"{ENV_VAR} is not set: the path of ArduPilot's ardurover SITL binary")
-    return path
-
-
-def test_excluded_fields_exist_and_nothing_else_is_left_out(firmware, tmp_path):
+def test_excluded_fields_exist_and_nothing_else_is_left_out(ardupilot_rover, tmp_path):
     """Two runs of heading-steps with the same seed: ``log.csv`` byte for byte, and every entry
     of ``metrics.json`` equal but the :data:`EXCLUDED` ones (which must exist: a renamed field
     would otherwise leave the comparison silently).  heading-steps' whole 100 s, its steps of
@@ -65,7 +55,7 @@ def test_excluded_fields_exist_and_nothing_else_is_left_out(firmware, tmp_path):
     assert m_a[gcs + "refusals"] == [] and 0 < m_a[gcs + "connected_s"] < 1.0
 
 
-def test_moderate_sea_repeats_too(firmware, tmp_path):
+def test_moderate_sea_repeats_too(ardupilot_rover, tmp_path):
     """The issue's case (moderate, seed 1), shortened to 30 s: a sea that moves the hull from
     the first frame, the same bits twice."""
     a = one_run(tmp_path / "a", "ardupilot", "moderate", 1, 30.0)

@@ -8,20 +8,15 @@ the variable, only when one is unset (``.ci/run`` sets both from ../shared/firmw
 from __future__ import annotations
 
 import csv
-import os
 
 import pytest
 
-from hil.ardupilot_firmware import ENV_VAR as ARDUPILOT_VAR
-from hil.px4_firmware import ENV_VAR as PX4_VAR
 from odrc.cli import main
 
 
 @pytest.fixture
-def firmwares():
-    for var, what in ((PX4_VAR, "PX4's SITL build folder"), (ARDUPILOT_VAR, "ArduPilot's ardurover binary")):
-        if not os.environ.get(var):
-            pytest.skip(f"{var} is not set: {what}")
+def firmwares(px4_build, ardupilot_rover):
+    """Both builds (conftest: each skips, naming its variable, when unset)."""
 
 
 @pytest.mark.parametrize("controllers", ["px4,ardupilot", "px4"])

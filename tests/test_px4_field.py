@@ -16,6 +16,7 @@ import struct
 import numpy as np
 import pytest
 
+from firmware_builds import px4_dir_or_skip
 from hil import px4_mag_tables as tab
 from hil.bridge import BridgeConfig
 from hil.frames import GeoOrigin
@@ -72,9 +73,7 @@ def test_lookup_on_grid_nodes_edges_and_wrapping():
 
 def test_tables_are_the_ones_inside_the_px4_build():
     """The three tables, as int16, and the three scales, as float32, are in ``bin/px4``."""
-    path = os.environ.get("ODRC_PX4_DIR")
-    if not path:
-        pytest.skip("ODRC_PX4_DIR is not set: PX4's SITL build folder (bin/px4 and etc/)")
+    path = px4_dir_or_skip()
     binary = (os.path.join(path, "bin", "px4"))
     data = open(binary, "rb").read()
     for table in (tab.DECLINATION, tab.INCLINATION, tab.INTENSITY):
@@ -127,9 +126,7 @@ def steps_run(request, tmp_path_factory):
     """heading-steps (0 -> +30 deg at 10 s -> -45 deg at 50 s, 100 s) with the sea of ``calm`` or
     ``moderate``, PX4 flying, the bridge's defaults (PX4's table field, the FIFO rounding), ULog
     off: about 10 s of wall time each."""
-    path = os.environ.get("ODRC_PX4_DIR")
-    if not path:
-        pytest.skip("ODRC_PX4_DIR is not set: PX4's SITL build folder (bin/px4 and etc/)")
+    path = px4_dir_or_skip()
     from hil.px4_source import run_px4
     from odrc.recorder import read_log
     from odrc.scenario import load_scenario

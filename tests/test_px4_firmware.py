@@ -15,6 +15,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from firmware_builds import px4_dir_or_skip
 from hil import protocol as P
 from hil.bridge import BridgeConfig, HilBridge
 from hil.px4_firmware import AIRFRAME, AIRFRAME_NAME, ENV_VAR, Px4Sitl, find_px4
@@ -122,10 +123,7 @@ def test_state_quaternion_interval_is_honoured():
 
 # -- the real PX4 ------------------------------------------------------------------------------
 def _build():
-    path = os.environ.get(ENV_VAR)
-    if not path:
-        pytest.skip(f"{ENV_VAR} is not set: PX4's SITL build folder (bin/px4 and etc/)")
-    return find_px4(path)
+    return find_px4(px4_dir_or_skip())
 
 
 def test_run_folder_is_a_writable_copy_with_the_airframe_and_module_links(tmp_path):

@@ -10,11 +10,9 @@ skipped, naming it, only when it is unset.  About 2 x 6 s of wall time.
 
 from __future__ import annotations
 
-import os
 
 import pytest
 
-from hil.px4_firmware import ENV_VAR
 from repeat_check import assert_same_run, one_run
 
 #: Entries of ``metrics.json`` that are not part of the run's result, by dotted path.
@@ -44,15 +42,7 @@ MACHINE = {
 EXCLUDED = {**WALL_CLOCK, **MACHINE}
 
 
-@pytest.fixture
-def firmware():
-    path = os.environ.get(ENV_VAR)
-    if not path:
-        pytest.skip(f"{ENV_VAR} is not set: PX4's SITL build folder (bin/px4 and etc/)")
-    return path
-
-
-def test_two_heading_steps_runs_are_identical(firmware, tmp_path):
+def test_two_heading_steps_runs_are_identical(px4_build, tmp_path):
     """heading-steps, seed 1, its first 40 s (the hold and the +30 deg step), with PX4's ULog on
     as ``odrc run`` has it: ``log.csv`` byte for byte, and every entry of ``metrics.json`` equal
     but the :data:`EXCLUDED` ones (which must exist: a renamed field would otherwise leave the

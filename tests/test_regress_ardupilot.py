@@ -11,27 +11,17 @@ from __future__ import annotations
 import csv
 import json
 import math
-import os
 from pathlib import Path
 
 import pytest
 
-from hil.ardupilot_firmware import ENV_VAR
 from odrc.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 BASELINES = ROOT / "tests" / "baselines"
 
 
-@pytest.fixture
-def firmware():
-    path = os.environ.get(ENV_VAR)
-    if not path:
-        pytest.skip(f"{ENV_VAR} is not set: the path of ArduPilot's ardurover SITL binary")
-    return path
-
-
-def test_committed_ardupilot_baselines_pass(firmware, tmp_path, capsys):
+def test_committed_ardupilot_baselines_pass(ardupilot_rover, tmp_path, capsys):
     """The committed heading-steps and moderate baselines pass, two firmware instances at once:
     the start-up and the step counts identical, the tracking metrics within the in-process
     tolerances (its runs repeat to the bit: odrc.regress.judge, docs/ardupilot.md)."""
@@ -53,7 +43,7 @@ def test_committed_ardupilot_baselines_pass(firmware, tmp_path, capsys):
             assert abs(m[name] - b[name]["value"]) <= b[name]["rel_tol"] * b[name]["value"], name
 
 
-def test_tuned_ardupilot_holds_each_heading_step(firmware, tmp_path):
+def test_tuned_ardupilot_holds_each_heading_step(ardupilot_rover, tmp_path):
     """odrc run --scenario heading-steps --controller ardupilot with the shipped parameters:
     completed, no lockstep fault, and each step's heading held before the next step (the
     issue's criterion): over the last 3 s of the +30 deg step (t = 47-50 s) and of the -45 deg
@@ -79,7 +69,7 @@ def test_tuned_ardupilot_holds_each_heading_step(firmware, tmp_path):
         assert abs(sum(last5) / len(last5)) < 1.5, (t_next, sum(last5) / len(last5))
 
 
-def test_compare_and_sweep_run_ardupilot_beside_in_process_controllers(firmware, tmp_path, capsys):
+def test_compare_and_sweep_run_ardupilot_beside_in_process_controllers(ardupilot_rover, tmp_path, capsys):
     """compare: an ardupilot row beside pid on the same scenario and seed; sweep: two points of
     ardupilot on two workers, each its own firmware instance, both completed."""
     assert main(["compare", "--scenarios", "calm", "--controllers", "pid,ardupilot", "--duration", "15",

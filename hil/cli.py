@@ -460,10 +460,16 @@ def _run_px4_from_args(sc, args: argparse.Namespace):
 
 def _run_px4_case(sc, **kw):
     """``odrc compare / regress / sweep`` runs of px4 (module level: pickled by reference into
-    their worker processes; each call starts its own PX4 instance and ports; no ULog)."""
+    their worker processes; each call starts its own PX4 instance and ports; no ULog).
+
+    Settled on every step (``settle="always"``: each step waits until no PX4 thread runs), not
+    only in the warm-up as ``odrc run`` is: about 2 to 5 in 100 fast runs on a loaded machine
+    parted from the others (PX4's estimate first, 60 s in, no lockstep fault counted), which a
+    regression judged to 0.1 % must not see; a settled run gives the same log as the fast
+    runs that did not part (docs/px4.md, "Repeatable runs"), at about a third of their speed."""
     from .px4_source import run_px4
 
-    return run_px4(sc, ulog=False, **kw)
+    return run_px4(sc, ulog=False, settle="always", **kw)
 
 
 #: ``odrc run --controller px4``: PX4 SITL as a child process in Offboard (PX4's simulator protocol).

@@ -1,6 +1,7 @@
 """Several plants in one process: N plants stepped in N threads against the same N one after the other.
 
-Run: ``python bench/plant_threads.py [--plants 2] [--seconds 30] [--repeat 3] [--callback compiled|python]``
+Run: ``python bench/plant_threads.py [--plants 2] [--seconds 300] [--per-control 10] [--repeat 3]
+[--callback compiled|python]``
 
 Each plant is the full plant of ``bench/plant_speed.py`` (coefficient model, 10 wave
 components, Gauss-Markov current, a rudder command every 10 steps), stepped without reading
@@ -53,7 +54,7 @@ def in_threads(config, n: int, seconds: float, per_control: int) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--plants", type=int, default=2, help="plants (and threads), >= 2")
-    ap.add_argument("--seconds", type=float, default=30.0, help="simulated seconds per plant")
+    ap.add_argument("--seconds", type=float, default=300.0, help="simulated seconds per plant")
     ap.add_argument("--per-control", type=int, default=10, help="physics steps per control step")
     ap.add_argument("--repeat", type=int, default=3, help="rounds; the fastest of each counts")
     ap.add_argument("--callback", choices=("compiled", "python"), default="compiled")
